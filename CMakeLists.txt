@@ -1,0 +1,80 @@
+cmake_minimum_required(VERSION 3.25)
+project(arteria VERSION 0.1.0 LANGUAGES C CXX
+        DESCRIPTION "Artery wall stiffness from cine MR images")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(ARTERIA_BUILD_TESTS "Build unit and end-to-end tests" ON)
+option(ARTERIA_BUILD_BENCH "Build benchmarks" ON)
+option(ARTERIA_WITH_MPI "Build the MPI ensemble engine" ON)
+option(ARTERIA_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+
+# -ffp-contract=off: fused multiply-add would make results depend on how the compiler
+# schedules a loop; bit-identical outputs across builds and thread counts need it off.
+add_compile_options(-Wall -Wextra -ffp-contract=off)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(ZLIB REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(TBB REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+
+# nifti_clib (libnifti2-dev) ships no CMake config on Debian 12.
+find_path(NIFTI_INCLUDE_DIR nifti2_io.h PATH_SUFFIXES nifti REQUIRED)
+find_library(NIFTI2_LIBRARY niftiio2 REQUIRED)
+find_library(ZNZ_LIBRARY znz REQUIRED)
+add_library(nifti::nifti2 INTERFACE IMPORTED)
+target_include_directories(nifti::nifti2 INTERFACE ${NIFTI_INCLUDE_DIR})
+target_link_libraries(nifti::nifti2 INTERFACE ${NIFTI2_LIBRARY} ${ZNZ_LIBRARY} ZLIB::ZLIB m)
+
+if(ARTERIA_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  find_program(SYSTEM_PYTHON /usr/bin/python3 NO_CACHE)
+  if(NOT SYSTEM_PYTHON)
+    set(SYSTEM_PYTHON /usr/bin/python3)
+  endif()
+endif()
+
+# arteria_add_tests(<library> <test sources...>): one gtest executable per stage folder.
+function(arteria_add_tests lib)
+  if(NOT ARTERIA_BUILD_TESTS)
+    return()
+  endif()
+  set(exe ${lib}_tests)
+  add_executable(${exe} ${ARGN})
+  target_link_libraries(${exe} PRIVATE ${lib} GTest::gtest_main GTest::gmock)
+  set_target_properties(${exe} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  target_compile_definitions(${exe} PRIVATE
+    ARTERIA_SOURCE_DIR="${PROJECT_SOURCE_DIR}" ARTERIA_SYSTEM_PYTHON="${SYSTEM_PYTHON}"
+    ARTERIA_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
+  gtest_discover_tests(${exe} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+add_subdirectory(core)
+foreach(stage distance registration segmentation fsi assimilation phantom)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/${stage}/CMakeLists.txt)
+    add_subdirectory(${stage})
+  endif()
+endforeach()
+add_subdirectory(cli)
+if(ARTERIA_BUILD_TESTS AND EXISTS ${PROJECT_SOURCE_DIR}/tests/CMakeLists.txt)
+  add_subdirectory(tests)
+endif()
+if(ARTERIA_BUILD_BENCH AND EXISTS ${PROJECT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,58 @@
+// Reading and writing images: NIfTI-1/NIfTI-2 (.nii, .nii.gz) and MetaImage (.mha, .mhd
+// with raw or zlib-compressed data). Format is chosen from the file name. Geometry follows
+// ../shared/CONVENTIONS.md: LPS mm in memory, NIfTI's RAS converted with diag(-1,-1,1);
+// sform if sform_code > 0 and orthogonal, else qform, else pixdim; scl_slope/scl_inter
+// applied on read. Voxels are converted to float on read. Writers are atomic (temporary
+// name, then rename). Errors: IoError naming the file and the problem.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/image.hpp"
+
+namespace arteria {
+
+enum class PixelType { UInt8, Int8, UInt16, Int16, UInt32, Int32, UInt64, Int64, Float32, Float64 };
+
+// What a file held before conversion to float.
+struct ImageFileInfo {
+  std::string format;               // "nifti1", "nifti2", "metaimage"
+  PixelType pixel_type = PixelType::Float32;
+  int spatial_dimension = 3;        // 2 or 3
+  int frames = 1;                   // 4th axis length (time)
+  int components = 1;               // vector components (NIfTI dim[5])
+  double scl_slope = 1.0, scl_inter = 0.0;
+  double frame_interval_s = 0.0;    // 4th axis spacing converted to seconds
+  std::vector<std::string> warnings;  // e.g. qform and sform disagree
+};
+
+// A 2D or 3D image (scalar, or vector with dim[5] components). A 4D file with more than
+// one frame is an error ("is a 4D series; read it as a series").
+ImageF readImage(const std::filesystem::path& path, ImageFileInfo* info = nullptr);
+
+// A 4D series (3D + time). A file without a 4th axis of length > 1 is an error
+// ("is a 3D image, expected a 4D series").
+ImageSeries readSeries(const std::filesystem::path& path, ImageFileInfo* info = nullptr);
+
+struct ImageWriteOptions {
+  PixelType pixel_type = PixelType::Float32;  // values rounded and clamped for integer types
+  bool compress = true;                       // MetaImage: zlib (NIfTI: by .gz suffix)
+};
+
+void writeImage(const std::filesystem::path& path, const ImageF& image,
+                const ImageWriteOptions& options = {});
+void writeSeries(const std::filesystem::path& path, const ImageSeries& series,
+                 const ImageWriteOptions& options = {});
+
+// Displacement fields: 3-component LPS mm vectors on `field`'s grid, written as the ITK
+// convention expects (NIfTI 5-D, dim[4] = 1, dim[5] = 3, intent NIFTI_INTENT_VECTOR,
+// components LPS, not flipped to RAS).
+void writeDisplacementField(const std::filesystem::path& path, const ImageF& field);
+ImageF readDisplacementField(const std::filesystem::path& path);
+
+LabelImage toLabels(const ImageF& image);  // value != 0 → 1
+ImageF toFloat(const LabelImage& labels);
+
+}  // namespace arteria
