@@ -34,7 +34,7 @@ find_package(Threads REQUIRED)
 
 # nifti_clib (libnifti2-dev) ships no CMake config on Debian 12.
 find_path(NIFTI_INCLUDE_DIR nifti2_io.h PATH_SUFFIXES nifti REQUIRED)
-find_library(NIFTI2_LIBRARY niftiio2 REQUIRED)
+find_library(NIFTI2_LIBRARY nifti2 REQUIRED)
 find_library(ZNZ_LIBRARY znz REQUIRED)
 add_library(nifti::nifti2 INTERFACE IMPORTED)
 target_include_directories(nifti::nifti2 INTERFACE ${NIFTI_INCLUDE_DIR})
