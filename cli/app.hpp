@@ -6,6 +6,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <tbb/global_control.h>
 #include <chrono>
 #include <filesystem>
 #include <functional>
@@ -15,10 +16,6 @@
 
 #include "core/log.hpp"
 #include "core/progress.hpp"
-
-namespace tbb {
-class global_control;
-}
 
 namespace arteria::cli {
 
