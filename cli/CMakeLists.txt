@@ -13,3 +13,5 @@ file(GLOB tool_files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cmake)
 foreach(f ${tool_files})
   include(${f})
 endforeach()
+
+arteria_add_tests(arteria_cli app_test.cpp)
