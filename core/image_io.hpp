@@ -39,6 +39,13 @@ ImageSeries readSeries(const std::filesystem::path& path, ImageFileInfo* info = 
 struct ImageWriteOptions {
   PixelType pixel_type = PixelType::Float32;  // values rounded and clamped for integer types
   bool compress = true;                       // MetaImage: zlib (NIfTI: by .gz suffix)
+  // zlib level for .nii.gz and compressed MetaImage: 1 (fast) .. 9 (small). 6 is the zlib
+  // and gzip default (ITK writes with it); nibabel uses 1.
+  int compression_level = 6;
+  // 1 or 2. NIfTI-1 switches to NIfTI-2 by itself when a size exceeds 32767.
+  int nifti_version = 1;
+  // sform_code = qform_code on write: 1 NIFTI_XFORM_SCANNER_ANAT or 2 NIFTI_XFORM_ALIGNED_ANAT.
+  int nifti_xform_code = 1;
 };
 
 void writeImage(const std::filesystem::path& path, const ImageF& image,
@@ -52,7 +59,13 @@ void writeSeries(const std::filesystem::path& path, const ImageSeries& series,
 void writeDisplacementField(const std::filesystem::path& path, const ImageF& field);
 ImageF readDisplacementField(const std::filesystem::path& path);
 
-LabelImage toLabels(const ImageF& image);  // value != 0 → 1
+// readImage/readSeries accept NaN and infinite voxels (NIfTI uses NaN for "no data"; a
+// warning in ImageFileInfo::warnings counts them). Tools that cannot use such voxels call
+// this: it throws InvalidInput naming `source`, e.g. "all 4096 voxels are NaN" or
+// "12 of 4096 voxels are NaN or infinite".
+void requireFiniteVoxels(const ImageF& image, const std::filesystem::path& source);
+
+LabelImage toLabels(const ImageF& image);  // value != 0 → 1 (NaN, "no data", → 0)
 ImageF toFloat(const LabelImage& labels);
 
 }  // namespace arteria
