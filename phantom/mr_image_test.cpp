@@ -1,0 +1,181 @@
+#include "phantom/mr_image.hpp"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "core/error.hpp"
+
+namespace arteria::phantom {
+namespace {
+
+MrImageOptions oneFrame() {
+  MrImageOptions o;
+  o.frames = 1;
+  o.size = {40, 40, 6};
+  return o;
+}
+
+TEST(Random, StreamsAreReproducibleAndIndependent) {
+  Random a(7, 1, 3), b(7, 1, 3), c(7, 1, 4);
+  for (int i = 0; i < 100; ++i) {
+    const double x = a.normal();
+    EXPECT_EQ(x, b.normal());
+    EXPECT_NE(x, c.normal());
+  }
+  Random r(1, 1, 0);
+  double sum = 0, sum2 = 0, umin = 1, umax = 0;
+  const int n = 200000;
+  for (int i = 0; i < n; ++i) {
+    const double x = r.normal();
+    sum += x;
+    sum2 += x * x;
+    const double u = r.uniform();
+    umin = std::min(umin, u);
+    umax = std::max(umax, u);
+  }
+  EXPECT_NEAR(sum / n, 0.0, 0.01);
+  EXPECT_NEAR(sum2 / n, 1.0, 0.01);
+  EXPECT_GT(umin, 0.0);
+  EXPECT_LT(umax, 1.0);
+}
+
+TEST(MrImage, GridIsCentredOnTheTube) {
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o;
+  o.rotation_deg = Vec3(10, 0, 20);
+  const ImageGeometry g = imageGeometry(m, o);
+  EXPECT_EQ(g.validate(), "");
+  const Vec3 centre = g.indexToPhysical(Vec3(23.5, 23.5, 15.5));
+  EXPECT_LT(centre.norm(), 1e-9);
+  EXPECT_NEAR(g.direction.determinant(), 1.0, 1e-12);
+}
+
+TEST(MrImage, PartialVolumeGivesTheLumenArea) {
+  // Lumen 1, everything else 0: the sum of a slice times the pixel area is the lumen
+  // cross-section averaged over the slice thickness.
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o = oneFrame();
+  o.wall = o.bath = o.layer = 0;
+  o.flow_contrast = 0;
+  o.bias_amplitude = 0;
+  o.snr = 0;
+  const ImageSeries cine = renderCine(m, o, 1);
+  const ImageF& f = cine.frames[0];
+  const ImageGeometry& g = f.geometry;
+  for (int k = 0; k < g.size[2]; ++k) {
+    double sum = 0;
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i) sum += f.at(i, j, k);
+    const double area = sum * g.spacing.x() * g.spacing.y();
+    const double s = m.tubeCoordinates(g.indexToPhysical(Vec3(0, 0, k))).s_mm;
+    double expected = 0;
+    for (int q = 0; q < 30; ++q) {
+      const double r = m.innerRadius_mm(s + ((q + 0.5) / 30 - 0.5) * 3.0, 0.0);
+      expected += std::numbers::pi * r * r / 30;
+    }
+    EXPECT_NEAR(area / expected, 1.0, 0.004) << "slice " << k;
+  }
+}
+
+TEST(MrImage, NoiseIsRicianWithTheRequestedSnr) {
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o = oneFrame();
+  o.size = {56, 56, 8};
+  o.snr = 12.5;
+  const ImageSeries cine = renderCine(m, o, 42);
+  const ImageF& f = cine.frames[0];
+  // Air (signal 0): magnitude of complex Gaussian noise, Rayleigh.
+  double m1 = 0, m2 = 0;
+  int n = 0;
+  for (int k = 0; k < 8; ++k)
+    for (int j = 0; j < 56; ++j)
+      for (int i = 0; i < 56; ++i)
+        if (m.tubeCoordinates(f.geometry.indexToPhysical(Vec3(i, j, k))).r_mm > o.bath_radius_mm + 2) {
+          m1 += f.at(i, j, k);
+          m2 += double(f.at(i, j, k)) * f.at(i, j, k);
+          ++n;
+        }
+  ASSERT_GT(n, 2000);
+  const double sigma = std::sqrt(m2 / n / 2);
+  EXPECT_NEAR(sigma / noiseSigma(o), 1.0, 0.03);
+  EXPECT_NEAR(m1 / n / sigma, std::sqrt(std::numbers::pi / 2), 0.02);
+}
+
+TEST(MrImage, BiasFieldSpansTheRequestedAmplitude) {
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o = oneFrame();
+  o.bias_amplitude = 0.2;
+  o.snr = 0;
+  const ImageSeries cine = renderCine(m, o, 1);
+  const ImageF& f = cine.frames[0];
+  const BiasField b = biasField(f.geometry, o);
+  double lo = 10, hi = -10;
+  int checked = 0;
+  for (int k = 0; k < 6; ++k)
+    for (int j = 0; j < 40; ++j)
+      for (int i = 0; i < 40; ++i) {
+        const Vec3 x = f.geometry.indexToPhysical(Vec3(i, j, k));
+        lo = std::min(lo, b(x));
+        hi = std::max(hi, b(x));
+        const double r = m.tubeCoordinates(x).r_mm;
+        if (r > 16 && r < o.bath_radius_mm - 3) {
+          EXPECT_NEAR(f.at(i, j, k) / (o.bath * b(x)), 1.0, 1e-6);
+          ++checked;
+        }
+      }
+  EXPECT_GT(checked, 1000);
+  EXPECT_NEAR(lo, 0.8, 1e-12);
+  EXPECT_NEAR(hi, 1.2, 1e-12);
+}
+
+TEST(MrImage, LumenFollowsTheFlow) {
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o;
+  o.size = {16, 16, 2};
+  o.frames = 8;
+  o.bias_amplitude = 0;
+  o.snr = 0;
+  const ImageSeries cine = renderCine(m, o, 1);
+  for (int f = 0; f < 8; ++f) {
+    const Vec3 x = cine.frames[f].geometry.indexToPhysical(Vec3(7.5, 7.5, 0));
+    const double s = m.tubeCoordinates(x).s_mm;
+    EXPECT_NEAR(cine.frames[f].at(7, 7, 0), 1.0 + 0.2 * m.flowPhase(s, cine.time_s[f]), 1e-3);
+    EXPECT_DOUBLE_EQ(cine.time_s[f], f * 0.1);
+  }
+}
+
+TEST(MrImage, SameResultAtAnyThreadCount) {
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o = oneFrame();
+  o.frames = 2;
+  ImageSeries one, two;
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    one = renderCine(m, o, 5);
+  }
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+    two = renderCine(m, o, 5);
+  }
+  EXPECT_EQ(one.frames[1].data, two.frames[1].data);
+  const ImageSeries other = renderCine(m, o, 6);
+  EXPECT_NE(one.frames[1].data, other.frames[1].data);
+}
+
+TEST(MrImage, BadOptionsAreRejected) {
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o;
+  o.bath_radius_mm = 10;
+  EXPECT_NE(validate(o, m).find("image.bath_radius_mm"), std::string::npos);
+  EXPECT_THROW(renderCine(m, o, 1), InvalidOption);
+  o = {};
+  o.spacing_mm.x() = -1;
+  EXPECT_NE(validate(o, m).find("image.spacing_mm"), std::string::npos);
+  EXPECT_EQ(validate(MrImageOptions{}, m), "");
+}
+
+}  // namespace
+}  // namespace arteria::phantom
