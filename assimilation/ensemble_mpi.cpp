@@ -1,0 +1,161 @@
+#include "assimilation/ensemble_mpi.hpp"
+
+#include "core/error.hpp"
+
+#include <string>
+
+namespace arteria::assimilation {
+
+namespace {
+
+enum Command : int { kPropagate = 1, kStop = 2 };
+constexpr int kMessageTag = 7;
+
+// Counts of whole particles: a contiguous type of one column, so that counts stay small
+// integers however long a state is (10⁷ entries × 300 particles would overflow int).
+struct ColumnType {
+  MPI_Datatype type = MPI_DATATYPE_NULL;
+  explicit ColumnType(int length) {
+    MPI_Type_contiguous(length, MPI_DOUBLE, &type);
+    MPI_Type_commit(&type);
+  }
+  ~ColumnType() { MPI_Type_free(&type); }
+};
+
+}  // namespace
+
+std::pair<int, int> MpiEnsemble::block(int r, int ranks, int rank) {
+  const int base = r / ranks, extra = r % ranks;
+  const int first = rank * base + std::min(rank, extra);
+  return {first, base + (rank < extra ? 1 : 0)};
+}
+
+MpiEnsemble::MpiEnsemble(ModelFactory factory, MPI_Comm comm) : factory_(std::move(factory)) {
+  MPI_Comm_dup(comm, &comm_);
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &size_);
+}
+
+MpiEnsemble::~MpiEnsemble() {
+  if (rank_ == 0) shutdown();
+  MPI_Comm_free(&comm_);
+}
+
+void MpiEnsemble::shutdown() {
+  if (rank_ != 0 || stopped_) return;
+  double header[6] = {kStop, 0, 0, 0, 0, 0};
+  MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
+  stopped_ = true;
+}
+
+void MpiEnsemble::propagate(double t0, double t1, Eigen::MatrixXd& states,
+                            Eigen::MatrixXd* observations) {
+  if (rank_ != 0) throw InvalidInput("MPI ensemble", "propagate() is for rank 0; call serve()");
+  if (stopped_) throw InvalidInput("MPI ensemble", "propagate() after shutdown()");
+  const int m = observations ? static_cast<int>(observations->rows()) : 0;
+  if (observations && observations->cols() != states.cols())
+    throw InvalidInput("ensemble", "observation matrix has " +
+                                       std::to_string(observations->cols()) + " columns for " +
+                                       std::to_string(states.cols()) + " particles");
+  double header[6] = {kPropagate, t0, t1, double(states.rows()), double(states.cols()),
+                      double(m)};
+  MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
+  round(t0, t1, static_cast<int>(states.rows()), static_cast<int>(states.cols()), m, &states,
+        observations);
+}
+
+void MpiEnsemble::serve() {
+  if (rank_ == 0) throw InvalidInput("MPI ensemble", "serve() is for ranks other than 0");
+  for (;;) {
+    double header[6];
+    MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
+    if (static_cast<int>(header[0]) == kStop) return;
+    round(header[1], header[2], static_cast<int>(header[3]), static_cast<int>(header[4]),
+          static_cast<int>(header[5]), nullptr, nullptr);
+  }
+}
+
+void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::MatrixXd* states,
+                        Eigen::MatrixXd* observations) {
+  std::vector<int> counts(size_), firsts(size_);
+  for (int k = 0; k < size_; ++k) std::tie(firsts[k], counts[k]) = block(r, size_, k);
+  const int mine = counts[rank_];
+  const bool root = rank_ == 0;
+
+  ColumnType state_type(n);
+  Eigen::MatrixXd local_x, local_z;
+  double* x = nullptr;
+  double* z = nullptr;
+  if (root) {
+    x = states->data();  // rank 0's block is the first columns, used in place
+    z = m > 0 ? observations->data() : nullptr;
+    MPI_Scatterv(x, counts.data(), firsts.data(), state_type.type, MPI_IN_PLACE, mine,
+                 state_type.type, 0, comm_);
+  } else {
+    local_x.resize(n, mine);
+    local_z.resize(m, mine);
+    x = local_x.data();
+    z = local_z.data();
+    MPI_Scatterv(nullptr, nullptr, nullptr, state_type.type, x, mine, state_type.type, 0, comm_);
+  }
+
+  int status = 0;
+  std::string message;
+  try {
+    ensureInstances(factory_, models_, static_cast<std::size_t>(mine), static_cast<std::size_t>(n));
+    for (int i = 0; i < mine; ++i)
+      propagateParticle(*models_[i], t0, t1,
+                        {x + static_cast<std::size_t>(i) * n, static_cast<std::size_t>(n)},
+                        m > 0 ? std::span<double>(z + static_cast<std::size_t>(i) * m,
+                                                  static_cast<std::size_t>(m))
+                              : std::span<double>{});
+  } catch (const std::exception& e) {
+    status = 1;
+    message = e.what();
+  }
+
+  std::vector<int> statuses(size_);
+  MPI_Allgather(&status, 1, MPI_INT, statuses.data(), 1, MPI_INT, comm_);
+  bool failed = false;
+  for (int s : statuses) failed = failed || s != 0;
+  if (failed) {
+    if (!root) {
+      if (status != 0)
+        MPI_Send(message.data(), static_cast<int>(message.size()), MPI_CHAR, 0, kMessageTag,
+                 comm_);
+      return;
+    }
+    std::string report;
+    for (int k = 0; k < size_; ++k) {
+      if (statuses[k] == 0) continue;
+      std::string text = message;
+      if (k != 0) {
+        MPI_Status st;
+        MPI_Probe(k, kMessageTag, comm_, &st);
+        int length = 0;
+        MPI_Get_count(&st, MPI_CHAR, &length);
+        text.assign(static_cast<std::size_t>(length), '\0');
+        MPI_Recv(text.data(), length, MPI_CHAR, k, kMessageTag, comm_, MPI_STATUS_IGNORE);
+      }
+      report += (report.empty() ? "" : "; ") + ("rank " + std::to_string(k) + ": " + text);
+    }
+    throw Error("MPI ensemble: particle propagation failed: " + report);
+  }
+
+  if (root)
+    MPI_Gatherv(MPI_IN_PLACE, mine, state_type.type, x, counts.data(), firsts.data(),
+                state_type.type, 0, comm_);
+  else
+    MPI_Gatherv(x, mine, state_type.type, nullptr, nullptr, nullptr, state_type.type, 0, comm_);
+  if (m > 0) {
+    ColumnType observation_type(m);
+    if (root)
+      MPI_Gatherv(MPI_IN_PLACE, mine, observation_type.type, z, counts.data(), firsts.data(),
+                  observation_type.type, 0, comm_);
+    else
+      MPI_Gatherv(z, mine, observation_type.type, nullptr, nullptr, nullptr,
+                  observation_type.type, 0, comm_);
+  }
+}
+
+}  // namespace arteria::assimilation

@@ -1,0 +1,19 @@
+# ctest driver: the MPI engine on 2 ranks must reproduce the serial engine bit for bit.
+# -DCHECK=<assimilation_engine_check> -DMPIEXEC=<mpirun> -DOUT=<scratch directory>
+file(MAKE_DIRECTORY ${OUT})
+execute_process(COMMAND ${CHECK} --engine serial --out ${OUT}/serial.txt RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "serial run failed: ${rc}")
+endif()
+execute_process(COMMAND ${MPIEXEC} --allow-run-as-root --oversubscribe -np 2
+                        ${CHECK} --engine mpi --out ${OUT}/mpi.txt RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "mpirun -np 2 failed: ${rc}")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${OUT}/serial.txt ${OUT}/mpi.txt
+                RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "MPI and serial estimates differ: ${OUT}/serial.txt vs ${OUT}/mpi.txt")
+endif()
+file(SIZE ${OUT}/serial.txt size)
+message(STATUS "serial and MPI (2 ranks) identical, ${size} bytes compared")
