@@ -1,0 +1,575 @@
+#include "distance/mesh_distance.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <numeric>
+
+#include "core/error.hpp"
+#include "distance/mesh_distance_impl.hpp"
+
+namespace arteria {
+
+namespace {
+
+// A triangle is degenerate when its thinness (below) is under this: its height is below
+// ~1e-14 of its longest edge, so its face region cannot be resolved in doubles.
+constexpr double kDegenerate = 1e-28;
+// Below this (height under ~1e-3 of the longest edge) the robust path is taken.
+constexpr double kSliver = 1e-6;
+
+// |ab x ac|^2 / (longest edge)^4: ~ (2 area / longest^2)^2, small for slivers and needles.
+double thinness(const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 ab = b - a, ac = c - a;
+  const double longest = std::max({ab.squaredNorm(), ac.squaredNorm(), (c - b).squaredNorm()});
+  const double n2 = ab.cross(ac).squaredNorm();
+  return n2 > 0 ? n2 / (longest * longest) : 0.0;
+}
+
+bool degenerate(const Vec3& a, const Vec3& b, const Vec3& c) { return thinness(a, b, c) <= kDegenerate; }
+
+TriangleClosest closestOnSegment(const Vec3& p, const Vec3& a, const Vec3& b, int edge) {
+  const Vec3 ab = b - a;
+  const double len2 = ab.squaredNorm();
+  double t = len2 > 0 ? (p - a).dot(ab) / len2 : 0.0;
+  TriangleClosest r;
+  if (t <= 0) {
+    r.point = a, r.feature = ClosestFeature::Vertex, r.local = edge;
+  } else if (t >= 1) {
+    r.point = b, r.feature = ClosestFeature::Vertex, r.local = (edge + 1) % 3;
+  } else {
+    r.point = a + t * ab, r.feature = ClosestFeature::Edge, r.local = edge;
+  }
+  r.squared_distance = (p - r.point).squaredNorm();
+  return r;
+}
+
+}  // namespace
+
+TriangleClosest closestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b,
+                                       const Vec3& c) {
+  const Vec3 ab = b - a, ac = c - a;
+  const double thin = thinness(a, b, c);
+  if (thin <= kSliver) {
+    // Slivers: the Voronoi-region products below cancel catastrophically, so take the
+    // nearest of the three edges and, if it lands inside, the projection on the plane.
+    TriangleClosest best = closestOnSegment(p, a, b, 0);
+    for (int e = 1; e < 3; ++e) {
+      const TriangleClosest r = e == 1 ? closestOnSegment(p, b, c, 1) : closestOnSegment(p, c, a, 2);
+      if (r.squared_distance < best.squared_distance) best = r;
+    }
+    if (thin > kDegenerate) {
+      const Vec3 normal = ab.cross(ac);
+      const double n2 = normal.squaredNorm();
+      const Vec3 q = p - normal * (normal.dot(p - a) / n2);
+      if (normal.dot(ab.cross(q - a)) > 0 && normal.dot((c - b).cross(q - b)) > 0 &&
+          normal.dot((a - c).cross(q - c)) > 0 && (p - q).squaredNorm() < best.squared_distance) {
+        best.point = q, best.feature = ClosestFeature::Face, best.local = -1;
+        best.squared_distance = (p - q).squaredNorm();
+      }
+    }
+    return best;
+  }
+  // Voronoi regions of the triangle (Ericson, Real-Time Collision Detection, 5.1.5).
+  TriangleClosest r;
+  const Vec3 ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  auto vertex = [&](const Vec3& v, int k) {
+    r.point = v, r.feature = ClosestFeature::Vertex, r.local = k;
+    r.squared_distance = (p - v).squaredNorm();
+    return r;
+  };
+  auto edge = [&](const Vec3& from, const Vec3& dir, double t, int k) {
+    r.point = from + t * dir, r.feature = ClosestFeature::Edge, r.local = k;
+    r.squared_distance = (p - r.point).squaredNorm();
+    return r;
+  };
+  if (d1 <= 0 && d2 <= 0) return vertex(a, 0);
+  const Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return vertex(b, 1);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    if (d1 == 0) return vertex(a, 0);
+    return edge(a, ab, d1 / (d1 - d3), 0);
+  }
+  const Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return vertex(c, 2);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    if (d2 == 0) return vertex(a, 0);
+    return edge(c, a - c, 1.0 - d2 / (d2 - d6), 2);
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const double t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    if (t == 0) return vertex(b, 1);
+    return edge(b, c - b, t, 1);
+  }
+  const double denom = 1.0 / (va + vb + vc);
+  const double v = vb * denom, w = vc * denom;
+  r.point = a + ab * v + ac * w;
+  r.feature = ClosestFeature::Face;
+  r.local = -1;
+  r.squared_distance = (p - r.point).squaredNorm();
+  return r;
+}
+
+std::string SurfaceTopology::brief() const {
+  std::string s = std::to_string(triangles) + " triangles, " + std::to_string(vertices) +
+                  " vertices, " + std::to_string(components) + " component(s), ";
+  s += closed() ? "closed" : std::to_string(boundary_edges) + " boundary edges (open)";
+  s += non_manifold_edges ? ", " + std::to_string(non_manifold_edges) + " non-manifold edges"
+                          : ", manifold";
+  s += inconsistent_edges
+           ? ", " + std::to_string(inconsistent_edges) + " inconsistently oriented edges"
+           : ", consistently oriented";
+  if (degenerate_triangles) s += ", " + std::to_string(degenerate_triangles) + " degenerate triangles";
+  return s;
+}
+
+namespace {
+
+// Canonical index per point: the lowest index with bit-identical coordinates.
+std::vector<int> weldIdentical(const std::vector<Vec3>& points) {
+  std::vector<int> order(points.size());
+  std::iota(order.begin(), order.end(), 0);
+  auto less = [&](int i, int j) {
+    const Vec3 &a = points[i], &b = points[j];
+    if (a.x() != b.x()) return a.x() < b.x();
+    if (a.y() != b.y()) return a.y() < b.y();
+    if (a.z() != b.z()) return a.z() < b.z();
+    return i < j;
+  };
+  std::sort(order.begin(), order.end(), less);
+  std::vector<int> weld(points.size());
+  for (std::size_t k = 0; k < order.size(); ++k)
+    weld[order[k]] = (k > 0 && points[order[k]] == points[order[k - 1]]) ? weld[order[k - 1]]
+                                                                          : order[k];
+  return weld;
+}
+
+struct EdgeUse {
+  std::uint64_t key;  // (min, max) canonical vertex pair
+  int triangle;
+  int local;     // edge k = vertex k -> k+1 of the triangle
+  bool forward;  // min -> max in the triangle's order
+};
+
+int findRoot(std::vector<int>& parent, int x) {
+  while (parent[x] != x) x = parent[x] = parent[parent[x]];
+  return x;
+}
+
+// Topology, pseudonormals; fills impl.topology, weld, normals.
+void analyse(SignedDistanceField::Impl& impl) {
+  const auto& pts = impl.points;
+  const auto& cells = impl.cells;
+  impl.weld = weldIdentical(pts);
+  SurfaceTopology& topo = impl.topology;
+  topo = {};
+  topo.triangles = cells.size();
+  for (std::size_t i = 0; i < pts.size(); ++i) topo.vertices += impl.weld[i] == static_cast<int>(i);
+
+  const std::size_t nt = cells.size();
+  impl.face_normal.assign(nt, Vec3::Zero());
+  impl.vertex_normal.assign(pts.size(), Vec3::Zero());
+  impl.edge_normal.assign(nt, {Vec3::Zero(), Vec3::Zero(), Vec3::Zero()});
+  double volume6 = 0;
+  for (std::size_t t = 0; t < nt; ++t) {
+    const Vec3 &a = pts[cells[t][0]], &b = pts[cells[t][1]], &c = pts[cells[t][2]];
+    volume6 += a.dot(b.cross(c));
+    if (degenerate(a, b, c)) {
+      ++topo.degenerate_triangles;
+      continue;
+    }
+    const Vec3 n = (b - a).cross(c - a).normalized();
+    impl.face_normal[t] = n;
+    for (int k = 0; k < 3; ++k) {
+      const Vec3& v = pts[cells[t][k]];
+      const Vec3 e1 = pts[cells[t][(k + 1) % 3]] - v, e2 = pts[cells[t][(k + 2) % 3]] - v;
+      const double angle = std::atan2(e1.cross(e2).norm(), e1.dot(e2));
+      impl.vertex_normal[impl.weld[cells[t][k]]] += angle * n;
+    }
+  }
+  topo.enclosed_volume_mm3 = volume6 / 6.0;
+
+  std::vector<EdgeUse> uses;
+  uses.reserve(3 * nt);
+  for (std::size_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k) {
+      const auto u = static_cast<std::uint32_t>(impl.weld[cells[t][k]]);
+      const auto v = static_cast<std::uint32_t>(impl.weld[cells[t][(k + 1) % 3]]);
+      const std::uint64_t key = (std::uint64_t{std::min(u, v)} << 32) | std::max(u, v);
+      uses.push_back({key, static_cast<int>(t), k, u < v});
+    }
+  std::sort(uses.begin(), uses.end(), [](const EdgeUse& x, const EdgeUse& y) {
+    return x.key != y.key ? x.key < y.key : x.triangle < y.triangle;
+  });
+  std::vector<int> parent(nt);
+  std::iota(parent.begin(), parent.end(), 0);
+  for (std::size_t i = 0; i < uses.size();) {
+    std::size_t j = i;
+    Vec3 n = Vec3::Zero();
+    while (j < uses.size() && uses[j].key == uses[i].key) n += impl.face_normal[uses[j++].triangle];
+    ++topo.edges;
+    const std::size_t count = j - i;
+    if (count == 1) ++topo.boundary_edges;
+    if (count >= 3) ++topo.non_manifold_edges;
+    if (count == 2 && uses[i].forward == uses[i + 1].forward) ++topo.inconsistent_edges;
+    for (std::size_t u = i; u < j; ++u) {
+      impl.edge_normal[uses[u].triangle][uses[u].local] = n;
+      parent[findRoot(parent, uses[u].triangle)] = findRoot(parent, uses[i].triangle);
+    }
+    i = j;
+  }
+  for (std::size_t t = 0; t < nt; ++t) topo.components += findRoot(parent, static_cast<int>(t)) == static_cast<int>(t);
+}
+
+double boxDistanceSquared(const BvhNode& n, const Vec3& p) {
+  double d2 = 0;
+  for (int a = 0; a < 3; ++a) {
+    const double d = std::max({n.lo[a] - p[a], 0.0, p[a] - n.hi[a]});
+    d2 += d * d;
+  }
+  return d2;
+}
+
+void buildBvh(SignedDistanceField::Impl& impl) {
+  const auto& pts = impl.points;
+  const auto& cells = impl.cells;
+  const int nt = static_cast<int>(cells.size());
+  std::vector<Vec3> centroid(nt);
+  for (int t = 0; t < nt; ++t)
+    centroid[t] = (pts[cells[t][0]] + pts[cells[t][1]] + pts[cells[t][2]]) / 3.0;
+  std::vector<int> order(nt);
+  std::iota(order.begin(), order.end(), 0);
+  impl.nodes.clear();
+  impl.nodes.reserve(2 * nt / std::max(1, impl.options.leaf_size) + 2);
+  const int leaf = std::max(1, impl.options.leaf_size);
+
+  // Median split along the widest centroid extent; deterministic (nth_element on a total
+  // order: coordinate, then cell index).
+  auto build = [&](auto&& self, int begin, int end) -> void {
+    const int index = static_cast<int>(impl.nodes.size());
+    impl.nodes.emplace_back();
+    Vec3 lo = Vec3::Constant(INFINITY), hi = Vec3::Constant(-INFINITY);
+    Vec3 clo = lo, chi = hi;
+    for (int i = begin; i < end; ++i) {
+      for (int k = 0; k < 3; ++k) {
+        lo = lo.cwiseMin(pts[cells[order[i]][k]]);
+        hi = hi.cwiseMax(pts[cells[order[i]][k]]);
+      }
+      clo = clo.cwiseMin(centroid[order[i]]);
+      chi = chi.cwiseMax(centroid[order[i]]);
+    }
+    for (int a = 0; a < 3; ++a) impl.nodes[index].lo[a] = lo[a], impl.nodes[index].hi[a] = hi[a];
+    if (end - begin <= leaf) {
+      impl.nodes[index].first = begin;
+      impl.nodes[index].count = end - begin;
+      return;
+    }
+    int axis;
+    (chi - clo).maxCoeff(&axis);
+    const int mid = begin + (end - begin) / 2;
+    std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end,
+                     [&](int x, int y) {
+                       return centroid[x][axis] != centroid[y][axis]
+                                  ? centroid[x][axis] < centroid[y][axis]
+                                  : x < y;
+                     });
+    self(self, begin, mid);
+    impl.nodes[index].first = static_cast<int>(impl.nodes.size());
+    self(self, mid, end);
+  };
+  build(build, 0, nt);
+  impl.packed.resize(nt);
+  for (int i = 0; i < nt; ++i) {
+    const auto& c = cells[order[i]];
+    impl.packed[i] = {pts[c[0]], pts[c[1]], pts[c[2]], order[i]};
+  }
+
+  // Winding-number far field, children before parents (reverse depth-first order).
+  impl.winding_nodes.assign(impl.nodes.size(), {Vec3::Zero(), Vec3::Zero(), 0.0});
+  std::vector<double> area(impl.nodes.size(), 0.0);
+  for (int n = static_cast<int>(impl.nodes.size()) - 1; n >= 0; --n) {
+    const BvhNode& node = impl.nodes[n];
+    WindingNode& w = impl.winding_nodes[n];
+    Vec3 weighted = Vec3::Zero();
+    if (node.count > 0) {
+      for (int i = node.first; i < node.first + node.count; ++i) {
+        const PackedTriangle& t = impl.packed[i];
+        const Vec3 an = 0.5 * (t.b - t.a).cross(t.c - t.a);
+        w.area_normal += an;
+        area[n] += an.norm();
+        weighted += an.norm() * (t.a + t.b + t.c) / 3.0;
+      }
+    } else {
+      for (int child : {n + 1, node.first}) {
+        w.area_normal += impl.winding_nodes[child].area_normal;
+        area[n] += area[child];
+        weighted += area[child] * impl.winding_nodes[child].centre;
+      }
+    }
+    const Vec3 box_centre =
+        0.5 * (Vec3(node.lo[0], node.lo[1], node.lo[2]) + Vec3(node.hi[0], node.hi[1], node.hi[2]));
+    w.centre = area[n] > 0 ? Vec3(weighted / area[n]) : box_centre;
+    // The box corner farthest from the centre bounds every vertex in the node.
+    double r2 = 0;
+    for (int corner = 0; corner < 8; ++corner) {
+      const Vec3 q((corner & 1) ? node.hi[0] : node.lo[0], (corner & 2) ? node.hi[1] : node.lo[1],
+                   (corner & 4) ? node.hi[2] : node.lo[2]);
+      r2 = std::max(r2, (q - w.centre).squaredNorm());
+    }
+    w.radius = std::sqrt(r2);
+  }
+}
+
+// Signed solid angle of triangle (a, b, c) seen from the origin (Van Oosterom & Strackee);
+// positive when the triangle's normal points away from the origin.
+double solidAngle(const Vec3& a, const Vec3& b, const Vec3& c) {
+  const double la = a.norm(), lb = b.norm(), lc = c.norm();
+  const double det = a.dot(b.cross(c));
+  const double den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+  return 2.0 * std::atan2(det, den);
+}
+
+}  // namespace
+
+ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared, int hint) const {
+  ClosestHit best;
+  best.squared_distance = max_squared;
+  auto consider = [&](const PackedTriangle& t) {
+    const TriangleClosest r = closestPointOnTriangle(p, t.a, t.b, t.c);
+    if (r.squared_distance < best.squared_distance ||
+        (r.squared_distance == best.squared_distance && (best.triangle < 0 || t.id < best.triangle))) {
+      best.squared_distance = r.squared_distance;
+      best.triangle = t.id;
+      best.local = r;
+    }
+  };
+  if (hint >= 0) {
+    const auto& c = cells[hint];
+    consider({points[c[0]], points[c[1]], points[c[2]], hint});
+  }
+  int stack[128];
+  double stack_d2[128];
+  int top = 0;
+  stack[top] = 0;
+  stack_d2[top++] = boxDistanceSquared(nodes[0], p);
+  while (top > 0) {
+    --top;
+    if (stack_d2[top] > best.squared_distance) continue;
+    const BvhNode& node = nodes[stack[top]];
+    if (node.count > 0) {
+      for (int i = node.first; i < node.first + node.count; ++i) consider(packed[i]);
+      continue;
+    }
+    const int l = stack[top] + 1, r = node.first;
+    const double dl = boxDistanceSquared(nodes[l], p), dr = boxDistanceSquared(nodes[r], p);
+    const bool left_first = dl <= dr;
+    const int near = left_first ? l : r, far = left_first ? r : l;
+    const double dn = left_first ? dl : dr, df = left_first ? dr : dl;
+    if (df <= best.squared_distance) stack[top] = far, stack_d2[top++] = df;
+    if (dn <= best.squared_distance) stack[top] = near, stack_d2[top++] = dn;
+  }
+  return best;
+}
+
+double SignedDistanceField::Impl::windingExact(const Vec3& p) const {
+  double sum = 0;
+  for (const PackedTriangle& t : packed) sum += solidAngle(t.a - p, t.b - p, t.c - p);
+  return sum / (4.0 * std::numbers::pi);
+}
+
+double SignedDistanceField::Impl::winding(const Vec3& p) const {
+  const double beta2 = options.winding_beta * options.winding_beta;
+  double sum = 0;
+  int stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const int n = stack[--top];
+    const WindingNode& w = winding_nodes[n];
+    const Vec3 r = w.centre - p;
+    const double r2 = r.squaredNorm();
+    if (r2 > beta2 * w.radius * w.radius) {
+      sum += r.dot(w.area_normal) / (r2 * std::sqrt(r2));
+      continue;
+    }
+    const BvhNode& node = nodes[n];
+    if (node.count > 0) {
+      for (int i = node.first; i < node.first + node.count; ++i) {
+        const PackedTriangle& t = packed[i];
+        sum += solidAngle(t.a - p, t.b - p, t.c - p);
+      }
+      continue;
+    }
+    stack[top++] = node.first;
+    stack[top++] = n + 1;
+  }
+  return sum / (4.0 * std::numbers::pi);
+}
+
+bool SignedDistanceField::Impl::insideByWinding(const Vec3& p) const {
+  // |w| so that a closed surface oriented inward still has its inside negative.
+  double w = std::abs(winding(p));
+  // The dipole far field is accurate to a few percent; near 1/2 decide exactly.
+  if (std::abs(w - 0.5) < 0.2) w = std::abs(windingExact(p));
+  return w > 0.5;
+}
+
+bool SignedDistanceField::Impl::negative(const Vec3& p, const ClosestHit& hit) const {
+  if (hit.triangle < 0 || hit.squared_distance == 0) return false;
+  switch (rule) {
+    case SignRule::WindingNumber:
+      return insideByWinding(p);
+    case SignRule::Pseudonormal: {
+      const auto& cell = cells[hit.triangle];
+      const Vec3* n = &face_normal[hit.triangle];
+      if (hit.local.feature == ClosestFeature::Edge) n = &edge_normal[hit.triangle][hit.local.local];
+      if (hit.local.feature == ClosestFeature::Vertex) n = &vertex_normal[weld[cell[hit.local.local]]];
+      return (p - hit.local.point).dot(*n) < 0;
+    }
+    default:
+      return false;
+  }
+}
+
+DistanceQuery SignedDistanceField::Impl::toQuery(const Vec3& p, const ClosestHit& hit) const {
+  DistanceQuery q;
+  const double d = std::sqrt(hit.squared_distance);
+  q.distance = negative(p, hit) ? -d : d;
+  q.closest = hit.local.point;
+  q.triangle = hit.triangle;
+  q.feature = hit.local.feature;
+  q.feature_vertex = hit.local.feature == ClosestFeature::Face ? -1 : cells[hit.triangle][hit.local.local];
+  return q;
+}
+
+SurfaceTopology analyseSurface(const TriangleMesh& mesh) {
+  if (const std::string why = validateMesh(mesh); !why.empty()) throw InvalidInput("mesh", why);
+  SignedDistanceField::Impl impl;
+  impl.points = mesh.points;
+  impl.cells = mesh.cells;
+  analyse(impl);
+  return impl.topology;
+}
+
+const char* toString(SignRule rule) {
+  switch (rule) {
+    case SignRule::Auto: return "auto";
+    case SignRule::WindingNumber: return "winding";
+    case SignRule::Pseudonormal: return "pseudonormal";
+    case SignRule::Unsigned: return "unsigned";
+  }
+  return "?";
+}
+
+SignRule parseSignRule(const std::string& name) {
+  for (SignRule r : {SignRule::Auto, SignRule::WindingNumber, SignRule::Pseudonormal, SignRule::Unsigned})
+    if (name == toString(r)) return r;
+  throw InvalidOption("--sign", "'" + name + "' is not one of auto, winding, pseudonormal, unsigned");
+}
+
+std::string SignedDistanceOptions::validate() const {
+  if (!(winding_beta >= 1.0 && std::isfinite(winding_beta)))
+    return "winding_beta must be >= 1 (got " + std::to_string(winding_beta) + ")";
+  if (leaf_size < 1 || leaf_size > 64) return "leaf_size must be in 1..64";
+  return {};
+}
+
+SignedDistanceField::SignedDistanceField(const TriangleMesh& mesh, const SignedDistanceOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  if (const std::string why = options.validate(); !why.empty()) throw InvalidOption("SignedDistanceOptions", why);
+  if (mesh.cells.empty()) throw InvalidInput(options.subject, "has no triangles");
+  if (const std::string why = validateMesh(mesh); !why.empty()) throw InvalidInput(options.subject, why);
+  impl_->options = options;
+  impl_->points = mesh.points;
+  impl_->cells = mesh.cells;
+  analyse(*impl_);
+  const SurfaceTopology& topo = impl_->topology;
+  if (options.reject_non_manifold && !topo.manifold())
+    throw InvalidInput(options.subject, "is not manifold: " + std::to_string(topo.non_manifold_edges) +
+                                            " edges are shared by three or more triangles");
+  if (options.require_consistent_orientation && !topo.consistentlyOriented())
+    throw InvalidInput(options.subject, "is not consistently oriented: " +
+                                            std::to_string(topo.inconsistent_edges) +
+                                            " edges are traversed twice in the same direction");
+  impl_->rule = options.sign;
+  if (impl_->rule == SignRule::Auto)
+    impl_->rule = topo.closed() ? SignRule::WindingNumber : SignRule::Pseudonormal;
+  buildBvh(*impl_);
+}
+
+SignedDistanceField::~SignedDistanceField() = default;
+SignedDistanceField::SignedDistanceField(SignedDistanceField&&) noexcept = default;
+SignedDistanceField& SignedDistanceField::operator=(SignedDistanceField&&) noexcept = default;
+
+const SurfaceTopology& SignedDistanceField::topology() const { return impl_->topology; }
+SignRule SignedDistanceField::signRule() const { return impl_->rule; }
+
+std::pair<Vec3, Vec3> SignedDistanceField::bounds() const {
+  const BvhNode& root = impl_->nodes[0];
+  return {Vec3(root.lo[0], root.lo[1], root.lo[2]), Vec3(root.hi[0], root.hi[1], root.hi[2])};
+}
+
+DistanceQuery SignedDistanceField::query(const Vec3& p) const {
+  return impl_->toQuery(p, impl_->closest(p));
+}
+
+double SignedDistanceField::unsignedDistance(const Vec3& p, double max_distance_mm) const {
+  const ClosestHit hit = impl_->closest(p, max_distance_mm * max_distance_mm);
+  return hit.triangle < 0 ? INFINITY : std::sqrt(hit.squared_distance);
+}
+
+double SignedDistanceField::windingNumber(const Vec3& p) const { return impl_->winding(p); }
+
+namespace {
+void requireFinite(std::span<const Vec3> points) {
+  for (std::size_t i = 0; i < points.size(); ++i)
+    if (!points[i].allFinite())
+      throw InvalidInput("points", "point " + std::to_string(i) + " has a non-finite coordinate");
+}
+
+template <class F>
+void forChunks(std::size_t n, const ProgressCallback& progress, std::string_view stage, F&& body) {
+  constexpr std::size_t kChunk = 1 << 16;  // progress granularity; results do not depend on it
+  for (std::size_t begin = 0; begin < n; begin += kChunk) {
+    reportProgress(progress, static_cast<double>(begin) / std::max<std::size_t>(n, 1), stage);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(begin, std::min(n, begin + kChunk), 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t i = r.begin(); i != r.end(); ++i) body(i);
+                      });
+  }
+  reportProgress(progress, 1.0, stage);
+}
+}  // namespace
+
+std::vector<double> SignedDistanceField::signedDistances(std::span<const Vec3> points,
+                                                         const ProgressCallback& progress) const {
+  requireFinite(points);
+  std::vector<double> out(points.size());
+  forChunks(points.size(), progress, "distances", [&](std::size_t i) {
+    const ClosestHit hit = impl_->closest(points[i]);
+    const double d = std::sqrt(hit.squared_distance);
+    out[i] = impl_->negative(points[i], hit) ? -d : d;
+  });
+  return out;
+}
+
+std::vector<DistanceQuery> SignedDistanceField::queries(std::span<const Vec3> points,
+                                                        const ProgressCallback& progress) const {
+  requireFinite(points);
+  std::vector<DistanceQuery> out(points.size());
+  forChunks(points.size(), progress, "distances",
+            [&](std::size_t i) { out[i] = impl_->toQuery(points[i], impl_->closest(points[i])); });
+  return out;
+}
+
+}  // namespace arteria
