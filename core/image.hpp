@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>  // cross products of Vec3 everywhere
 #include <Eigen/LU>
 #include <array>
 #include <cstddef>

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>  // cross products of Vec3 everywhere
 #include <array>
 #include <map>
 #include <string>
