@@ -4,6 +4,22 @@
 // sform if sform_code > 0 and orthogonal, else qform, else pixdim; scl_slope/scl_inter
 // applied on read. Voxels are converted to float on read. Writers are atomic (temporary
 // name, then rename). Errors: IoError naming the file and the problem.
+//
+// Details a caller may need:
+// - "Orthogonal" sform: its 3x3 part is a rotation (or reflection) times a diagonal scaling
+//   within 1e-4; a sheared sform falls back to the qform (with a warning). With neither
+//   code set, pixdim gives the spacing along the RAS axes and the origin is 0 (as ITK does).
+// - xyzt_units: metres and microns are converted to mm, ms and us to s; unknown units are
+//   taken as mm and s. The 4th axis is time: time_s[t] = toffset + t * pixdim[4].
+// - The header is checked against the file before any voxel is read: empty, truncated
+//   (header or data, plain or gzip), wrong magic, two-file .hdr/.img, impossible
+//   dimensions, unsupported voxel types (complex, RGB, float128, bit) give IoError.
+// - Every NIfTI file written has qform = sform (same code), xyzt_units mm + s, vox_offset
+//   352 (NIfTI-1) or 544 (NIfTI-2) and no extensions; .nii.gz bytes are deterministic
+//   (zlib's gzip header carries no time stamp).
+// - MetaImage is LPS already (no flip). TransformMatrix lists the direction of index axis 0,
+//   then 1, then 2, as ITK writes it. A 2D image is written with NDims 2 only when its
+//   direction is in-plane (origin z 0, spacing z 1); otherwise as a one-slice 3D image.
 #pragma once
 
 #include <filesystem>
@@ -55,7 +71,10 @@ void writeSeries(const std::filesystem::path& path, const ImageSeries& series,
 
 // Displacement fields: 3-component LPS mm vectors on `field`'s grid, written as the ITK
 // convention expects (NIfTI 5-D, dim[4] = 1, dim[5] = 3, intent NIFTI_INTENT_VECTOR,
-// components LPS, not flipped to RAS).
+// components LPS, not flipped to RAS). Always float32. `.mha`/`.mhd` paths give a
+// 3-channel MetaImage instead. Reading accepts any 3-component image; a file with intent
+// NIFTI_INTENT_DISPVECT holds RAS vectors and has x and y negated to LPS, as ITK >= 5.4
+// does (readImage does the same for such files).
 void writeDisplacementField(const std::filesystem::path& path, const ImageF& field);
 ImageF readDisplacementField(const std::filesystem::path& path);
 

@@ -24,6 +24,8 @@ namespace fs = std::filesystem;
 
 class ImageIoTest : public ::testing::Test {
  protected:
+  // nibabel-written files (tests/oracles/nifti_oracle.py make), made once for the suite.
+  static fs::path nibabelFiles();
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
     dir_ = fs::temp_directory_path() /
@@ -103,9 +105,19 @@ Eigen::Matrix4d matrixOf(const nlohmann::json& j) {
   return m;
 }
 
-nlohmann::json inspect(const fs::path& file) {
-  return nlohmann::json::parse(run(oracle() + " inspect " + file.string()));
+// One nibabel process for all files (its start-up dominates the test time).
+std::vector<nlohmann::json> inspect(const std::vector<fs::path>& files) {
+  std::string command = oracle() + " inspect";
+  for (const auto& f : files) command.append(" ").append(f.string());
+  std::istringstream lines(run(command));
+  std::vector<nlohmann::json> out;
+  for (std::string line; std::getline(lines, line);) out.push_back(nlohmann::json::parse(line));
+  EXPECT_EQ(out.size(), files.size());
+  out.resize(files.size());
+  return out;
 }
+
+nlohmann::json inspect(const fs::path& file) { return inspect(std::vector<fs::path>{file}).front(); }
 
 void expectGeometry(const ImageGeometry& got, const nlohmann::json& want, const std::string& what) {
   for (int a = 0; a < 3; ++a) {
@@ -137,11 +149,26 @@ bool contains(const std::vector<std::string>& warnings, const std::string& word)
   return false;
 }
 
+fs::path ImageIoTest::nibabelFiles() {
+  static const fs::path dir = [] {
+    const fs::path d = fs::temp_directory_path() / ("arteria-imageio-nibabel-" + std::to_string(getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    run(oracle() + " make " + d.string());
+    std::atexit([] {
+      std::error_code ec;
+      fs::remove_all(fs::temp_directory_path() / ("arteria-imageio-nibabel-" + std::to_string(getpid())), ec);
+    });
+    return d;
+  }();
+  return dir;
+}
+
 // --- nibabel writes, we read -------------------------------------------------------------
 
 TEST_F(ImageIoTest, ReadsNibabelFilesWithTheirLpsGeometryAndValues) {
-  run(oracle() + " make " + dir_.string());
-  const auto manifest = nlohmann::json::parse(slurp(dir_ / "manifest.json"));
+  const fs::path files = nibabelFiles();
+  const auto manifest = nlohmann::json::parse(slurp(files / "manifest.json"));
   ASSERT_GE(manifest.size(), 20u);
   for (const auto& c : manifest) {
     const std::string name = c["file"];
@@ -150,23 +177,23 @@ TEST_F(ImageIoTest, ReadsNibabelFilesWithTheirLpsGeometryAndValues) {
     std::vector<float> values;
     ImageGeometry geometry;
     if (c["frames"].get<int>() > 1) {
-      const ImageSeries series = readSeries(dir_ / name, &info);
+      const ImageSeries series = readSeries(files / name, &info);
       ASSERT_EQ(series.frameCount(), c["frames"].get<std::size_t>());
       for (std::size_t t = 0; t < series.frameCount(); ++t) {
         values.insert(values.end(), series.frames[t].data.begin(), series.frames[t].data.end());
         EXPECT_NEAR(series.time_s[t], c["times"][t].get<double>(), 1e-6);
       }
       geometry = series.geometry();
-      EXPECT_THROW(readImage(dir_ / name), InvalidInput);
+      EXPECT_THROW(readImage(files / name), InvalidInput);
     } else {
-      const ImageF image = readImage(dir_ / name, &info);
+      const ImageF image = readImage(files / name, &info);
       values = image.data;
       geometry = image.geometry;
       EXPECT_EQ(image.components, c["components"].get<int>());
-      EXPECT_THROW(readSeries(dir_ / name), InvalidInput);
+      EXPECT_THROW(readSeries(files / name), InvalidInput);
     }
     expectGeometry(geometry, c, name);
-    expectValues(values, readF64(dir_ / (name + ".f64")), name);
+    expectValues(values, readF64(files / (name + ".f64")), name);
     EXPECT_EQ(info.format, c["format"].get<std::string>());
     EXPECT_EQ(info.components, c["components"].get<int>());
     if (c["warning"].is_null()) {
@@ -178,27 +205,27 @@ TEST_F(ImageIoTest, ReadsNibabelFilesWithTheirLpsGeometryAndValues) {
 }
 
 TEST_F(ImageIoTest, ReportsStoredPixelTypeAndScaling) {
-  run(oracle() + " make " + dir_.string());
+  const fs::path files = nibabelFiles();
   ImageFileInfo info;
-  readImage(dir_ / "scaled_int16.nii", &info);
+  readImage(files / "scaled_int16.nii", &info);
   EXPECT_EQ(info.pixel_type, PixelType::Int16);
   EXPECT_DOUBLE_EQ(info.scl_slope, 0.5);
   EXPECT_DOUBLE_EQ(info.scl_inter, -10.0);
-  readImage(dir_ / "dtype_uint64.nii", &info);
+  readImage(files / "dtype_uint64.nii", &info);
   EXPECT_EQ(info.pixel_type, PixelType::UInt64);
   EXPECT_DOUBLE_EQ(info.scl_slope, 1.0);
-  readSeries(dir_ / "series_msec.nii.gz", &info);
+  readSeries(files / "series_msec.nii.gz", &info);
   EXPECT_EQ(info.frames, 3);
   EXPECT_NEAR(info.frame_interval_s, 0.04, 1e-9);
 }
 
 TEST_F(ImageIoTest, NaNVoxelsAreReadButRejectedOnRequest) {
-  run(oracle() + " make " + dir_.string());
+  const fs::path files = nibabelFiles();
   ImageFileInfo info;
-  const ImageF image = readImage(dir_ / "all_nan.nii", &info);
+  const ImageF image = readImage(files / "all_nan.nii", &info);
   EXPECT_TRUE(contains(info.warnings, "NaN"));
   try {
-    requireFiniteVoxels(image, dir_ / "all_nan.nii");
+    requireFiniteVoxels(image, files / "all_nan.nii");
     FAIL() << "expected InvalidInput";
   } catch (const InvalidInput& e) {
     EXPECT_NE(std::string(e.what()).find("all_nan.nii"), std::string::npos) << e.what();
@@ -220,17 +247,24 @@ TEST_F(ImageIoTest, NibabelReadsWhatWeWriteWithTheSameAffineAndData) {
     const char* dtype;
   };
   const ImageF image = obliqueImage();
-  for (const Case& c : {Case{"float.nii.gz", PixelType::Float32, 1, "float32"},
-                        Case{"int16.nii", PixelType::Int16, 1, "int16"},
-                        Case{"uint8.nii", PixelType::UInt8, 1, "uint8"},
-                        Case{"double2.nii.gz", PixelType::Float64, 2, "float64"},
-                        Case{"int64.nii", PixelType::Int64, 1, "int64"}}) {
-    SCOPED_TRACE(c.file);
+  const std::vector<Case> cases = {Case{"float.nii.gz", PixelType::Float32, 1, "float32"},
+                                   Case{"int16.nii", PixelType::Int16, 1, "int16"},
+                                   Case{"uint8.nii", PixelType::UInt8, 1, "uint8"},
+                                   Case{"double2.nii.gz", PixelType::Float64, 2, "float64"},
+                                   Case{"int64.nii", PixelType::Int64, 1, "int64"}};
+  std::vector<fs::path> files;
+  for (const Case& c : cases) {
     ImageWriteOptions options;
     options.pixel_type = c.type;
     options.nifti_version = c.version;
     writeImage(dir_ / c.file, image, options);
-    const auto j = inspect(dir_ / c.file);
+    files.push_back(dir_ / c.file);
+  }
+  const auto inspected = inspect(files);
+  for (std::size_t n = 0; n < cases.size(); ++n) {
+    const Case& c = cases[n];
+    SCOPED_TRACE(c.file);
+    const auto& j = inspected[n];
     EXPECT_EQ(j["dtype"], c.dtype);
     EXPECT_EQ(j["nifti_version"], c.version);
     EXPECT_EQ(j["sform_code"], 1);

@@ -331,7 +331,12 @@ LoadedImage readMetaImage(const std::filesystem::path& path, Expect expect) {
     std::uint64_t csize = std::numeric_limits<std::uint64_t>::max();
     if (const auto cs = numbers(path, h, "CompressedDataSize"); !cs.empty() && cs[0] > 0)
       csize = static_cast<std::uint64_t>(cs[0]);
-    raw = inflateAll(data_path, readBytes(data_path, data_offset, csize, false), bytes);
+    std::vector<unsigned char> packed = readBytes(data_path, data_offset, csize, false);
+    // Deflate cannot expand data by more than ~1032:1: refuse before allocating for a lie.
+    if (static_cast<double>(bytes) > 1100.0 * static_cast<double>(packed.size()) + 65536.0)
+      throw IoError(path, "truncated compressed data: " + std::to_string(packed.size()) +
+                              " bytes cannot hold the " + std::to_string(bytes) + " bytes DimSize promises");
+    raw = inflateAll(data_path, packed, bytes);
   } else {
     raw = readBytes(data_path, data_offset, bytes, true);
   }

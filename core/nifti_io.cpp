@@ -63,7 +63,9 @@ std::uintmax_t fileSize(const std::filesystem::path& path) {
   return size;
 }
 
-// Checks magic, header size, dimensions and voxel offset from the raw header bytes before
+PixelType pixelTypeOf(const std::filesystem::path& path, int datatype);
+
+// Checks magic, header size, datatype, dimensions and voxel offset from the raw header bytes before
 // nifti_clib sees the file. Returns the NIfTI version (1 or 2).
 int probeHeader(const std::filesystem::path& path) {
   const std::uintmax_t size = fileSize(path);
@@ -109,6 +111,8 @@ int probeHeader(const std::filesystem::path& path) {
                                      : "wrong magic: no NIfTI-2 signature 'n+2'");
   }
 
+  // nifti_clib complains on stderr about unknown types; reject them first with our message.
+  pixelTypeOf(path, version == 1 ? rawField<std::int16_t>(header, 70, swap) : rawField<std::int16_t>(header, 12, swap));
   std::int64_t dim[8];
   double vox_offset;
   for (int i = 0; i < 8; ++i)
@@ -210,11 +214,11 @@ double cornerDeviation(const Affine& a, const Affine& b, const std::array<int, 3
 }
 
 // Picks the geometry by the CONVENTIONS.md rules and converts RAS to LPS.
-ImageGeometry geometryOf(const nifti_image& nim, std::vector<std::string>* warnings,
-                         const std::filesystem::path& path) {
+ImageGeometry geometryOf(const nifti_image& nim, const std::array<int, 3>& size, int dimension,
+                         std::vector<std::string>* warnings, const std::filesystem::path& path) {
   ImageGeometry g;
-  g.size = {static_cast<int>(nim.nx), static_cast<int>(nim.ny), static_cast<int>(nim.nz)};
-  g.dimension = (nim.nz == 1 && nim.dim[0] != 3) ? 2 : 3;
+  g.size = size;
+  g.dimension = dimension;
   const Affine sform = affineOf(nim.sto_xyz), qform = affineOf(nim.qto_xyz);
   Vec3 spacing;
   Mat3 direction;
@@ -307,19 +311,25 @@ LoadedImage readNifti(const std::filesystem::path& path, Expect expect) {
   ImageFileInfo& info = out.info;
   info.format = version == 1 ? "nifti1" : "nifti2";
   info.pixel_type = pixelTypeOf(path, nim.datatype);
-  if (nim.nv > 1 || nim.nw > 1)
+  // Sizes beyond dim[0] are 1 whatever the header holds (nifti_clib leaves some as read).
+  std::int64_t extent[8];
+  for (int i = 1; i < 8; ++i) {
+    extent[i] = i <= nim.dim[0] ? nim.dim[i] : 1;
+    if (extent[i] < 1) throw IoError(path, "invalid size dim[" + std::to_string(i) + "] = " + std::to_string(extent[i]));
+  }
+  if (extent[6] > 1 || extent[7] > 1)
     throw IoError(path, "6-D and 7-D data (dim[6] or dim[7] > 1) are not supported");
   const std::int64_t header_bytes = version == 1 ? 348 : 540;
   if (nim.iname_offset < header_bytes)
     throw IoError(path, "voxel offset " + std::to_string(nim.iname_offset) + " lies inside the header");
-  if (nim.nx > (1 << 30) || nim.ny > (1 << 30) || nim.nz > (1 << 30))
-    throw IoError(path, "image size exceeds 2^30 voxels along an axis");
+  for (int i = 1; i <= 5; ++i)
+    if (extent[i] > (1 << 30)) throw IoError(path, "dim[" + std::to_string(i) + "] exceeds 2^30");
 
-  const std::uint64_t nvox = static_cast<std::uint64_t>(nim.nx) * nim.ny;  // each < 2^30
+  const std::uint64_t nvox = static_cast<std::uint64_t>(extent[1]) * extent[2];  // each < 2^30
   std::uint64_t voxels = 0, values = 0, bytes = 0;
-  if (!checkedMultiply(nvox, static_cast<std::uint64_t>(nim.nz), &voxels) ||
-      !checkedMultiply(voxels, static_cast<std::uint64_t>(nim.nt) * 1, &values) ||
-      !checkedMultiply(values, static_cast<std::uint64_t>(nim.nu), &values) ||
+  if (!checkedMultiply(nvox, static_cast<std::uint64_t>(extent[3]), &voxels) ||
+      !checkedMultiply(voxels, static_cast<std::uint64_t>(extent[4]), &values) ||
+      !checkedMultiply(values, static_cast<std::uint64_t>(extent[5]), &values) ||
       !checkedMultiply(values, pixelSize(info.pixel_type), &bytes) || bytes > (std::uint64_t{1} << 40))
     throw IoError(path, "dimensions are implausibly large (more than 1 TiB of voxels)");
 
@@ -336,10 +346,10 @@ LoadedImage readNifti(const std::filesystem::path& path, Expect expect) {
                             " bytes of voxels, more than a " + std::to_string(size) +
                             "-byte gzip file can hold");
 
-  const int frames = static_cast<int>(nim.nt);
-  const int components = static_cast<int>(nim.nu);
+  const int frames = static_cast<int>(extent[4]);
+  const int components = static_cast<int>(extent[5]);
   if (components > 4096) throw IoError(path, "implausible number of vector components (dim[5])");
-  info.spatial_dimension = (nim.nz == 1 && nim.dim[0] != 3) ? 2 : 3;
+  info.spatial_dimension = (extent[3] == 1 && nim.dim[0] != 3) ? 2 : 3;
   info.frames = frames;
   info.components = components;
   if (expect == Expect::Image && frames > 1)
@@ -371,7 +381,9 @@ LoadedImage readNifti(const std::filesystem::path& path, Expect expect) {
     info.frame_interval_s = dt;
   }
 
-  const ImageGeometry geometry = geometryOf(nim, &info.warnings, path);
+  const ImageGeometry geometry =
+      geometryOf(nim, {static_cast<int>(extent[1]), static_cast<int>(extent[2]), static_cast<int>(extent[3])},
+                 info.spatial_dimension, &info.warnings, path);
   out.frames.reserve(static_cast<std::size_t>(frames));
   for (int t = 0; t < frames; ++t) {
     ImageF frame;

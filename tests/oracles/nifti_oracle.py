@@ -4,9 +4,10 @@
   nifti_oracle.py make DIR      writes NIfTI files with nibabel into DIR and DIR/manifest.json
                                 describing, per file, the LPS geometry and the voxel values
                                 (DIR/<name>.f64: float64, i fastest) a correct reader must give.
-  nifti_oracle.py inspect FILE  reads FILE (written by arteria) with nibabel; prints JSON with
-                                shape, dtype, affines, codes, units, intent; writes the voxel
-                                values (get_fdata, float64, i fastest) to FILE.f64.
+  nifti_oracle.py inspect FILE...  reads each FILE (written by arteria) with nibabel; prints
+                                one JSON line per file with shape, dtype, affines, codes, units,
+                                intent; writes the voxel values (get_fdata, float64, i fastest)
+                                to FILE.f64.
 
 The expected LPS geometry is derived here from nibabel's own affines (sform or qform, as
 CONVENTIONS.md picks them) with diag(-1,-1,1), independently of the C++ code.
@@ -214,6 +215,7 @@ def inspect(path):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 3 or sys.argv[1] not in ("make", "inspect"):
+    if len(sys.argv) < 3 or sys.argv[1] not in ("make", "inspect") or (sys.argv[1] == "make" and len(sys.argv) != 3):
         sys.exit(__doc__)
-    (make if sys.argv[1] == "make" else inspect)(sys.argv[2])
+    for arg in sys.argv[2:]:
+        (make if sys.argv[1] == "make" else inspect)(arg)
