@@ -99,10 +99,60 @@ void ClampedBar::step() {
   const double amplitude = std::sin(std::numbers::pi * (t_next + 0.5 * dt) / o.final_time);
   Eigen::VectorXd rhs = amplitude * load_ + (2.0 / dt) * (mass_ * V_) + newmark0_ * Y_;
   rhs[0] = 0;
-  const Eigen::VectorXd Y1 = solver_.solve(rhs);
+  const Eigen::VectorXd Y1 =
+      o.solver == ClampedBarSolver::Direct ? Eigen::VectorXd(solver_.solve(rhs)) : gmres(rhs);
   V_ = (2.0 / dt) * (Y1 - Y_) - V_;
   Y_ = Y1;
   ++step_;
+}
+
+// Restarted GMRES(m) with modified Gram–Schmidt and Givens rotations (Saad & Schultz 1986).
+Eigen::VectorXd ClampedBar::gmres(const Eigen::VectorXd& b) const {
+  const Eigen::MatrixXd& A = newmark1_;
+  const int n = static_cast<int>(b.size()), m = options_.gmres_restart;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(n);
+  const double bnorm = b.norm() > 0 ? b.norm() : 1.0;
+  const double tol = options_.gmres_tolerance;
+  Eigen::VectorXd r = b;
+  double beta = r.norm();
+  for (int iteration = 0; iteration < 1000 && beta > tol * bnorm;) {
+    Eigen::MatrixXd V = Eigen::MatrixXd::Zero(n, m + 1), H = Eigen::MatrixXd::Zero(m + 1, m);
+    Eigen::VectorXd cs = Eigen::VectorXd::Zero(m), sn = cs, g = Eigen::VectorXd::Zero(m + 1);
+    V.col(0) = r / beta;
+    g[0] = beta;
+    int k = 0;
+    for (; k < m && iteration < 1000; ++k, ++iteration) {
+      Eigen::VectorXd w = A * V.col(k);
+      for (int j = 0; j <= k; ++j) {
+        H(j, k) = w.dot(V.col(j));
+        w -= H(j, k) * V.col(j);
+      }
+      H(k + 1, k) = w.norm();
+      if (H(k + 1, k) > 0) V.col(k + 1) = w / H(k + 1, k);
+      for (int j = 0; j < k; ++j) {
+        const double t = cs[j] * H(j, k) + sn[j] * H(j + 1, k);
+        H(j + 1, k) = -sn[j] * H(j, k) + cs[j] * H(j + 1, k);
+        H(j, k) = t;
+      }
+      const double d = std::hypot(H(k, k), H(k + 1, k));
+      cs[k] = H(k, k) / d;
+      sn[k] = H(k + 1, k) / d;
+      H(k, k) = d;
+      H(k + 1, k) = 0;
+      g[k + 1] = -sn[k] * g[k];
+      g[k] = cs[k] * g[k];
+      if (std::abs(g[k + 1]) <= tol * bnorm) {
+        ++k;
+        break;
+      }
+    }
+    const Eigen::VectorXd y =
+        H.topLeftCorner(k, k).triangularView<Eigen::Upper>().solve(g.head(k));
+    x += V.leftCols(k) * y;
+    r = b - A * x;
+    beta = r.norm();
+  }
+  return x;
 }
 
 long long ClampedBar::stepIndex(double time) const {

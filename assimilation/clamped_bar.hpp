@@ -16,6 +16,11 @@ namespace arteria::assimilation {
 
 enum class ClampedBarParameter { Force, Stiffness };
 
+// How the Newmark system is solved each step. Direct is the reference; Gmres mimics
+// Verdandi's unpreconditioned restarted GMRES (zero initial guess, stop at
+// ‖r‖ ≤ tolerance ‖b‖), to show how much of a difference to Verdandi its solver explains.
+enum class ClampedBarSolver { Direct, Gmres };
+
 struct ClampedBarOptions {
   int elements = 10;               // Nx; nodes 0..Nx, node 0 clamped
   double length = 1.0;
@@ -35,6 +40,9 @@ struct ClampedBarOptions {
   double observation_variance = 0.01;                 // W = variance · Id
   // data[k] = observed displacements at t = k Δt; an empty entry means no data then.
   std::shared_ptr<const std::vector<Eigen::VectorXd>> data;
+  ClampedBarSolver solver = ClampedBarSolver::Direct;
+  int gmres_restart = 5;
+  double gmres_tolerance = 1e-6;
 };
 
 class ClampedBar final : public Model {
@@ -63,6 +71,7 @@ class ClampedBar final : public Model {
  private:
   long long stepIndex(double time) const;
   void assemble();
+  Eigen::VectorXd gmres(const Eigen::VectorXd& b) const;
 
   ClampedBarOptions options_;
   std::vector<int> force_region_, stiffness_region_;  // per element

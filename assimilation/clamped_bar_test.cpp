@@ -40,9 +40,10 @@ Trajectory readReference(const std::string& name) {
 
 // Runs Verdandi's set-up: truth run, then the ROUKF from the start value with U0 = Id.
 Trajectory estimate(ClampedBarParameter parameter, Eigen::Vector2d truth, Eigen::Vector2d start,
-                    int steps) {
+                    int steps, ClampedBarSolver solver) {
   ClampedBarOptions o;
   o.estimated = parameter;
+  o.solver = solver;
   (parameter == ClampedBarParameter::Force ? o.theta_force : o.theta_stiffness) = truth;
   auto data = std::make_shared<std::vector<Eigen::VectorXd>>(simulateClampedBarData(o, steps));
   o.data = data;
@@ -59,33 +60,60 @@ Trajectory estimate(ClampedBarParameter parameter, Eigen::Vector2d truth, Eigen:
   return t;
 }
 
-double maxDifference(const Trajectory& a, const Trajectory& b) {
-  double worst = 0;
+// max over the trajectory of |Δθ_k|, per region.
+Eigen::Vector2d maxDifference(const Trajectory& a, const Trajectory& b) {
+  Eigen::Vector2d worst = Eigen::Vector2d::Zero();
   for (std::size_t k = 0; k < a.time.size(); ++k) {
     EXPECT_NEAR(a.time[k], b.time[k], 1e-9);
-    worst = std::max(worst, (a.theta[k] - b.theta[k]).cwiseAbs().maxCoeff());
+    worst = worst.cwiseMax((a.theta[k] - b.theta[k]).cwiseAbs());
   }
   return worst;
 }
 
-TEST(ClampedBarVerdandi, ForceFactorsMatchVerdandi) {
-  const Trajectory ref = readReference("clamped_bar_roukf_theta_force.csv");
-  ASSERT_EQ(ref.time.size(), 999u);
-  const Trajectory ours = estimate(ClampedBarParameter::Force, {1.5, 1.7}, {1, 1}, 999);
-  const double diff = maxDifference(ours, ref);
-  std::printf("force: max |Δθ| = %.3g, final θ = (%.6f, %.6f)\n", diff, ours.theta.back()[0],
-              ours.theta.back()[1]);
-  EXPECT_LT(diff, 1e-3);
+struct Case {
+  const char* file;
+  ClampedBarParameter parameter;
+  Eigen::Vector2d truth, start;
+};
+const Case kForce{"clamped_bar_roukf_theta_force.csv", ClampedBarParameter::Force, {1.5, 1.7}, {1, 1}};
+const Case kStiffness{"clamped_bar_roukf_theta_stiffness.csv", ClampedBarParameter::Stiffness,
+                      {1, 1}, {0, 0}};
+
+Eigen::Vector2d compare(const Case& c, ClampedBarSolver solver) {
+  const Trajectory ref = readReference(c.file);
+  EXPECT_EQ(ref.time.size(), 999u);
+  const Trajectory ours = estimate(c.parameter, c.truth, c.start, 999, solver);
+  const Eigen::Vector2d diff = maxDifference(ours, ref);
+  std::printf("%s, %s solve: max |Δθ| = (%.3g, %.3g), final θ = (%.6f, %.6f), Verdandi (%g, %g)\n",
+              c.file, solver == ClampedBarSolver::Direct ? "direct" : "GMRES(5) 1e-6", diff[0],
+              diff[1], ours.theta.back()[0], ours.theta.back()[1], ref.theta.back()[0],
+              ref.theta.back()[1]);
+  return diff;
 }
 
-TEST(ClampedBarVerdandi, StiffnessExponentsMatchVerdandi) {
-  const Trajectory ref = readReference("clamped_bar_roukf_theta_stiffness.csv");
-  ASSERT_EQ(ref.time.size(), 999u);
-  const Trajectory ours = estimate(ClampedBarParameter::Stiffness, {1, 1}, {0, 0}, 999);
-  const double diff = maxDifference(ours, ref);
-  std::printf("stiffness: max |Δθ| = %.3g, final θ = (%.6f, %.6f)\n", diff, ours.theta.back()[0],
-              ours.theta.back()[1]);
-  EXPECT_LT(diff, 1e-3);
+// Verdandi's own solver settings, both for the truth run and the filter: the trajectories
+// then agree to the 6 significant digits of the reference files, which shows the set-up
+// (data times, state layout, load time, pseudo-elimination, region rule) is Verdandi's.
+TEST(ClampedBarVerdandi, ForceFactorsMatchWithVerdandisSolver) {
+  EXPECT_LT(compare(kForce, ClampedBarSolver::Gmres).maxCoeff(), 2e-5);
+}
+
+TEST(ClampedBarVerdandi, StiffnessExponentsMatchWithVerdandisSolver) {
+  EXPECT_LT(compare(kStiffness, ClampedBarSolver::Gmres).maxCoeff(), 2e-5);
+}
+
+// With a direct solve the force case stays within 1e-3 of Verdandi. The stiffness case does
+// not: region 2 (elements 6–9) is not observed and its exponent amplifies the 1e-6 solver
+// residual Verdandi left in every step (measured: 4.7e-3 on θ_2 near t = 4 s). The well
+// observed region 1 stays within 1e-3; θ_2 is bounded at the measured value.
+TEST(ClampedBarVerdandi, ForceFactorsMatchWithADirectSolve) {
+  EXPECT_LT(compare(kForce, ClampedBarSolver::Direct).maxCoeff(), 1e-3);
+}
+
+TEST(ClampedBarVerdandi, StiffnessExponentsWithADirectSolve) {
+  const Eigen::Vector2d diff = compare(kStiffness, ClampedBarSolver::Direct);
+  EXPECT_LT(diff[0], 1e-3);
+  EXPECT_LT(diff[1], 5e-3);
 }
 
 }  // namespace

@@ -93,6 +93,7 @@ int main(int argc, char** argv) {
           } else {
             ensemble.serve();
           }
+          std::fprintf(stderr, "rank %d ran %lld particle steps\n", rank, ensemble.localRuns());
         }
         if (out) std::fclose(out);
       }

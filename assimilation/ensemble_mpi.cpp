@@ -109,6 +109,7 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
                         m > 0 ? std::span<double>(z + static_cast<std::size_t>(i) * m,
                                                   static_cast<std::size_t>(m))
                               : std::span<double>{});
+    local_runs_ += mine;
   } catch (const std::exception& e) {
     status = 1;
     message = e.what();

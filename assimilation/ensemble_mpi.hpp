@@ -43,6 +43,9 @@ class MpiEnsemble final : public Ensemble {
   // Rank 0: releases the workers from serve(). Idempotent.
   void shutdown();
 
+  // How many particle propagations this rank has run (to see the work was spread).
+  long long localRuns() const { return local_runs_; }
+
   // Particles [first, first + count) of r that `rank` owns out of `ranks`.
   static std::pair<int, int> block(int r, int ranks, int rank);
 
@@ -56,6 +59,7 @@ class MpiEnsemble final : public Ensemble {
   int rank_ = 0;
   int size_ = 1;
   bool stopped_ = false;
+  long long local_runs_ = 0;
   std::vector<std::unique_ptr<Model>> models_;
 };
 

@@ -6,10 +6,16 @@ if(NOT rc EQUAL 0)
   message(FATAL_ERROR "serial run failed: ${rc}")
 endif()
 execute_process(COMMAND ${MPIEXEC} --allow-run-as-root --oversubscribe -np 2
-                        ${CHECK} --engine mpi --out ${OUT}/mpi.txt RESULT_VARIABLE rc)
+                        ${CHECK} --engine mpi --out ${OUT}/mpi.txt RESULT_VARIABLE rc
+                ERROR_VARIABLE log)
 if(NOT rc EQUAL 0)
-  message(FATAL_ERROR "mpirun -np 2 failed: ${rc}")
+  message(FATAL_ERROR "mpirun -np 2 failed: ${rc}\n${log}")
 endif()
+# Rank 1 must have done real work, or the comparison would only compare serial with serial.
+if(NOT log MATCHES "rank 1 ran [1-9][0-9]* particle steps")
+  message(FATAL_ERROR "rank 1 propagated no particles:\n${log}")
+endif()
+message(STATUS "${log}")
 execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${OUT}/serial.txt ${OUT}/mpi.txt
                 RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
