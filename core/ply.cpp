@@ -3,6 +3,7 @@
 // cell data (properties "name_0", "name_1", ... are joined into one multi-component array,
 // the way formatPly writes them); list properties and other elements are skipped.
 #include <algorithm>
+#include <cmath>
 #include <optional>
 
 #include "core/detail_mesh_io.hpp"
@@ -82,7 +83,11 @@ class PlyReader {
           const double n = value(p.count_type);
           if (!(n >= 0) || n > static_cast<double>(s_.size() - pos_)) fail("list '" + p.name + "' has an invalid length");
           nodes.clear();
-          for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) nodes.push_back(static_cast<std::int64_t>(value(p.type)));
+          for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) {
+            const double index = value(p.type);
+            if (!(std::abs(index) < 9e18)) fail("list '" + p.name + "' holds an invalid index");
+            nodes.push_back(static_cast<std::int64_t>(index));
+          }
           if (static_cast<int>(k) == indices)
             soup.addCell(nodes.size() == 3 ? kVtkTriangle : kVtkPolygon, nodes.data(), nodes.size());
         }

@@ -221,6 +221,8 @@ class LegacyReader {
     const std::string_view t = token();
     std::int64_t n = -1;
     if (!parseNumber(t, n) || n < 0) fail("expected a count, got '" + std::string(t.substr(0, 40)) + "'");
+    // Every counted item takes at least a byte; larger counts are corrupt (and would overflow).
+    if (static_cast<std::uint64_t>(n) > s_.size()) fail("count " + std::to_string(n) + " exceeds the file size");
     return static_cast<std::size_t>(n);
   }
   std::size_t smallCount(std::string_view t, std::int64_t max) const {
