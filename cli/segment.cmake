@@ -1,0 +1,1 @@
+arteria_add_tool(segment segment_main.cpp arteria_segmentation)

@@ -1,0 +1,242 @@
+// arteria-segment: registration-based segmentation of a cine series into one lumen surface
+// per frame (../shared/METHOD.md §2, docs/segmentation.md).
+//
+//   arteria-segment --series cine.nii.gz --cylinder 0,0,-42,0,0,42,9.25 --out seg
+//   arteria-segment --series cine.nii.gz --template-image t.nii.gz --template-mesh t.vtp --out seg
+//
+// Writes surfaces.h5 (+ .xdmf), surface_NNN.vtp per frame, reference.nii.gz,
+// template.nii.gz, overlay/*.png, summary.json, config.json, log.txt.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <numeric>
+
+#include "cli/app.hpp"
+#include "core/error.hpp"
+#include "core/image_io.hpp"
+#include "core/mesh_io.hpp"
+#include "segmentation/overlay.hpp"
+#include "segmentation/radius_profile.hpp"
+#include "segmentation/segment_series.hpp"
+#include "segmentation/surface_check.hpp"
+
+using namespace arteria;
+using namespace arteria::segmentation;
+namespace fs = std::filesystem;
+
+namespace {
+
+nlohmann::json registrationJson(const RegistrationOptions& o) {
+  return {{"lambda", o.lambda},
+          {"grid_start", o.grid_start},
+          {"grid_final", o.grid_final},
+          {"intensity", o.intensity},
+          {"intensity_smoothness", o.intensity_smoothness},
+          {"tolerance_mm", o.tolerance_mm},
+          {"max_iterations", o.max_iterations},
+          {"pyramid_smoothing", o.pyramid_smoothing},
+          {"final_smoothing_mm", o.final_smoothing_mm}};
+}
+
+nlohmann::json summaryJson(const RegistrationSummary& s) {
+  return {{"initial_rms_residual", s.initial_rms_residual},
+          {"final_rms_residual", s.final_rms_residual},
+          {"converged", s.converged},
+          {"levels", s.levels.size()},
+          {"time_s", s.time_s}};
+}
+
+// NaN (an empty bin) becomes null in JSON.
+nlohmann::json numbers(const std::vector<double>& v) {
+  nlohmann::json j = nlohmann::json::array();
+  for (double x : v) j.push_back(std::isfinite(x) ? nlohmann::json(x) : nlohmann::json());
+  return j;
+}
+
+TriangleMesh frameMesh(const SurfaceSeries& s, std::size_t f, const Cylinder& axis) {
+  TriangleMesh m = s.frame(f);
+  DataArray radius;
+  for (const Vec3& p : m.points) radius.values.push_back(axis.radial_mm(p));
+  m.point_data["radius_mm"] = std::move(radius);
+  return m;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Registration-based segmentation of a cine MR series into moving lumen surfaces.\n"
+               "Example: arteria-segment --series cine.nii.gz --cylinder 0,0,-42,0,0,42,9.25 --out seg",
+               "arteria-segment"};
+  cli::CommonOptions common;
+  cli::addCommonOptions(app, common);
+  fs::path series_path, template_image_path, template_mesh_path;
+  std::string cylinder_text, axis_text;
+  SegmentationOptions options;
+  RegistrationOptions& reg = options.frame_registration;
+  bool no_intensity = false;
+  int overlay_slices = 3;
+  double bin_mm = 10.0;
+
+  app.add_option("--series", series_path, "4D cine series (.nii, .nii.gz, .mha)")
+      ->required()->type_name("FILE");
+  auto* cyl = app.add_option("--cylinder", cylinder_text,
+                             "Cylinder template: axis end points and lumen radius, LPS mm")
+                  ->type_name("x0,y0,z0,x1,y1,z1,r");
+  auto* timg = app.add_option("--template-image", template_image_path, "Your template image")
+                   ->type_name("FILE");
+  auto* tmesh = app.add_option("--template-mesh", template_mesh_path,
+                               "Lumen surface in the template image's space (.vtp .vtk .stl .ply)")
+                    ->type_name("FILE");
+  timg->needs(tmesh);
+  tmesh->needs(timg);
+  cyl->excludes(timg)->excludes(tmesh);
+  app.add_option("--axis", axis_text,
+                 "Axis radii are reported against (default: the cylinder's, or fitted to the mesh)")
+      ->type_name("x0,y0,z0,x1,y1,z1");
+  app.add_option("--frame-ref", options.reference_frame, "Frame the reference image is built on");
+  app.add_option("--lambda", reg.lambda, "Registration regularisation weight (dimensionless)");
+  app.add_option("--grid-start", reg.grid_start, "First control grid spacing (mm; negative: voxels)");
+  app.add_option("--grid-final", reg.grid_final, "Final control grid spacing (mm; negative: voxels)");
+  app.add_flag("--no-intensity", no_intensity, "Switch the intensity dimension off");
+  app.add_option("--template-lambda", options.template_registration.lambda,
+                 "Regularisation of the template-to-reference registration");
+  app.add_option("--wall-mm", options.template_image.wall_mm, "Template wall thickness (mm)");
+  app.add_option("--edge-mm", options.template_mesh.edge_mm, "Template mesh edge length (mm)");
+  app.add_flag("--capped", options.template_mesh.capped, "Close the cylinder mesh at its ends");
+  app.add_option("--overlay-slices", overlay_slices, "Cross-sections drawn per frame (plus one along the axis)")
+      ->check(CLI::Range(0, 64));
+  app.add_option("--bin-mm", bin_mm, "Axial bin width of the radius profile in summary.json (mm)")
+      ->check(CLI::PositiveNumber);
+
+  return cli::runTool(app, argc, argv, [&] {
+    if (cylinder_text.empty() && template_image_path.empty())
+      throw InvalidOption("--cylinder", "give --cylinder or --template-image with --template-mesh");
+    // Template registration takes the shared settings unless its own lambda was given.
+    const double template_lambda = options.template_registration.lambda;
+    options.template_registration = reg;
+    if (app.count("--template-lambda")) options.template_registration.lambda = template_lambda;
+    options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
+    if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);
+
+    // Every input is read and checked before DIR is touched.
+    ImageSeries series = readSeries(series_path);
+    requireUsableSeries(series, series_path.string());
+    if (options.reference_frame < 0 || options.reference_frame >= static_cast<int>(series.frameCount()))
+      throw InvalidOption("--frame-ref", std::to_string(options.reference_frame) +
+                                             " is not a frame of " + series_path.string());
+    Cylinder cylinder;
+    ImageF template_image;
+    TriangleMesh template_mesh;
+    if (!cylinder_text.empty()) {
+      cylinder = Cylinder::parse(cylinder_text);
+      requireCylinderInside(cylinder, series.geometry(), series_path.string());
+    } else {
+      template_image = readImage(template_image_path);
+      requireFiniteVoxels(template_image, template_image_path);
+      template_mesh = readSurface(template_mesh_path);
+      if (auto p = checkManifoldSurface(template_mesh); !p.empty())
+        throw InvalidInput(template_mesh_path.string(), p);
+    }
+    Cylinder axis = cylinder;
+    if (!axis_text.empty()) {
+      axis = Cylinder::parse(axis_text + ",1");
+    } else if (cylinder_text.empty()) {
+      axis = fitAxis(template_mesh.points);
+    }
+
+    cli::ToolRun run("segment", common);
+    run.config["series"] = series_path.string();
+    run.config["cylinder"] = cylinder_text;
+    run.config["template_image"] = template_image_path.string();
+    run.config["template_mesh"] = template_mesh_path.string();
+    run.config["frame_ref"] = options.reference_frame;
+    run.config["frame_registration"] = registrationJson(options.frame_registration);
+    run.config["template_registration"] = registrationJson(options.template_registration);
+    run.config["wall_mm"] = options.template_image.wall_mm;
+    run.config["edge_mm"] = options.template_mesh.edge_mm;
+    run.config["capped"] = options.template_mesh.capped;
+    run.config["template_mask_margin_mm"] = options.template_mask_margin_mm;
+    run.config["overlay_slices"] = overlay_slices;
+    run.config["bin_mm"] = bin_mm;
+    const auto& log = run.log();
+    const ImageGeometry& g = series.geometry();
+    log->info("{} frames of {}x{}x{} voxels at {}x{}x{} mm", series.frameCount(), g.size[0],
+              g.size[1], g.size[2], g.spacing.x(), g.spacing.y(), g.spacing.z());
+
+    const SegmentationResult result =
+        cylinder_text.empty()
+            ? segmentSeries(series, template_image, template_mesh, options, run.progress())
+            : segmentSeries(series, cylinder, options, run.progress());
+    run.endProgress();
+    const SegmentationSummary& s = result.summary;
+    log->info("reference {:.2f} s, template {:.2f} s, frames {:.2f} s", s.reference_time_s,
+              s.template_time_s, s.frames_time_s);
+    log->info("template registration:\n{}", s.template_registration.briefReport());
+
+    const auto write_start = std::chrono::steady_clock::now();
+    writeImage(run.file("reference.nii.gz"), result.reference);
+    writeImage(run.file("template.nii.gz"), result.template_image);
+    writeSurface(run.file("template_mesh.vtp"), result.template_mesh);
+    writeSurfaceSeries(run.file("surfaces.h5"), result.surfaces);
+    char name[64];
+    for (std::size_t f = 0; f < result.surfaces.frameCount(); ++f) {
+      std::snprintf(name, sizeof name, "surface_%03zu.vtp", f);
+      writeSurface(run.file(name), frameMesh(result.surfaces, f, axis));
+    }
+
+    // Overlays: cross-sections spread along the slice axis plus one slice through the
+    // axis midpoint along the second image axis, every frame, one grey window for all.
+    fs::create_directories(run.file("overlay"));
+    std::vector<IndexPlane> planes;
+    for (int q = 0; q < overlay_slices; ++q)
+      planes.push_back({2, static_cast<int>(std::lround((q + 1.0) * (g.size[2] - 1) / (overlay_slices + 1)))});
+    const Vec3 middle = g.physicalToIndex(0.5 * (axis.start_mm + axis.end_mm));
+    if (g.size[2] > 1)
+      planes.push_back({1, std::clamp(static_cast<int>(std::lround(middle.y())), 0, g.size[1] - 1)});
+    const ImageStatistics window = computeStatistics(result.reference);
+    OverlayOptions overlay{window.p01, window.p99, 512, ""};
+    for (std::size_t f = 0; f < series.frameCount(); ++f) {
+      const TriangleMesh mesh = result.surfaces.frame(f);
+      for (const IndexPlane& plane : planes) {
+        std::snprintf(name, sizeof name, "frame %zu  t = %.3f s", f, series.time_s[f]);
+        overlay.label = name;
+        std::snprintf(name, sizeof name, "overlay/%s%03d_frame%03zu.png", plane.axis == 2 ? "k" : "j",
+                      plane.index, f);
+        writeOverlayPng(run.file(name), series.frames[f], mesh, plane, overlay);
+      }
+    }
+
+    std::vector<int> nodes;  // the lumen rings of the cylinder mesh, not its caps
+    if (auto it = result.template_mesh.point_data.find("ring"); it != result.template_mesh.point_data.end())
+      for (std::size_t n = 0; n < it->second.values.size(); ++n)
+        if (it->second.values[n] >= 0) nodes.push_back(static_cast<int>(n));
+    const RadiusProfile profile = measureRadiusProfile(result.surfaces, axis, nodes, bin_mm);
+    nlohmann::json frames = nlohmann::json::array();
+    for (std::size_t f = 0; f < series.frameCount(); ++f)
+      frames.push_back({{"frame", f},
+                        {"time_s", series.time_s[f]},
+                        {"mean_radius_mm", profile.mean_radius_mm[f]},
+                        {"radius_profile_mm", numbers(profile.bin_radius_mm[f])},
+                        {"to_reference", summaryJson(s.reference_registrations[f])},
+                        {"from_reference", summaryJson(s.frame_registrations[f])}});
+    run.summary["frames"] = frames;
+    run.summary["axis"] = {{"start_mm", {axis.start_mm.x(), axis.start_mm.y(), axis.start_mm.z()}},
+                           {"end_mm", {axis.end_mm.x(), axis.end_mm.y(), axis.end_mm.z()}}};
+    run.summary["profile_bin_centre_mm"] = numbers(profile.bin_centre_mm);
+    run.summary["profile_amplitude_mm"] = numbers(profile.bin_amplitude_mm);
+    run.summary["nodes"] = result.reference_mesh.points.size();
+    run.summary["triangles"] = result.reference_mesh.cells.size();
+    run.summary["intensities"] = {{"lumen", s.intensities.lumen},
+                                  {"wall", s.intensities.wall},
+                                  {"bath", s.intensities.bath}};
+    run.summary["template_registration"] = summaryJson(s.template_registration);
+    const double total = s.reference_time_s + s.template_time_s + s.frames_time_s;
+    run.summary["timings_s"] = {
+        {"reference", s.reference_time_s},
+        {"template", s.template_time_s},
+        {"frames", s.frames_time_s},
+        {"per_frame", total / static_cast<double>(series.frameCount())},
+        {"write", std::chrono::duration<double>(std::chrono::steady_clock::now() - write_start).count()}};
+    run.finish();
+  });
+}

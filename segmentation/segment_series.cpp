@@ -1,0 +1,213 @@
+#include "segmentation/segment_series.hpp"
+
+#include <Eigen/Geometry>
+#include <Eigen/Eigenvalues>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "core/error.hpp"
+#include "segmentation/surface_check.hpp"
+
+namespace arteria::segmentation {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double secondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// Progress of a sub-stage mapped into [lo, hi] of the caller's range.
+ProgressCallback subRange(const ProgressCallback& progress, double lo, double hi) {
+  if (!progress) return {};
+  return [=](double fraction, std::string_view stage) {
+    return progress(lo + (hi - lo) * fraction, stage);
+  };
+}
+
+std::vector<Vec3> mapPoints(const ControlGridTransform& transform, const std::vector<Vec3>& points) {
+  std::vector<Vec3> out;
+  out.reserve(points.size());
+  for (const Vec3& p : points) out.push_back(transform.mapPoint(p));
+  return out;
+}
+
+// Template voxels used by step 2: inside the wall's outer radius plus the margin.
+LabelImage cylinderMask(const ImageGeometry& g, const Cylinder& c, double outer_mm) {
+  LabelImage mask(g);
+  for (int k = 0; k < g.size[2]; ++k)
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i)
+        mask.at(i, j, k) = c.radial_mm(g.indexToPhysical(Vec3(i, j, k))) <= outer_mm;
+  return mask;
+}
+
+// Steps 2 and 3 once the reference and the template exist.
+void propagate(const ImageSeries& series, const SegmentationOptions& options,
+               const LabelImage* template_mask, SegmentationResult& result,
+               const ProgressCallback& progress) {
+  auto start = Clock::now();
+  RegistrationMasks masks;
+  masks.reference = template_mask;
+  const RegistrationResult onto_reference =
+      registerImages(result.template_image, result.reference, options.template_registration, masks,
+                     nullptr, subRange(progress, 0.45, 0.55));
+  result.reference_mesh = result.template_mesh;
+  result.reference_mesh.points = mapPoints(onto_reference.transform, result.template_mesh.points);
+  result.summary.template_registration = onto_reference.summary;
+  result.summary.template_time_s = secondsSince(start);
+
+  // The series helper registers all frames to one of them; the reference image goes in
+  // front of the frames so that it is that one, and each frame starts from its
+  // neighbour's transform.
+  start = Clock::now();
+  ImageSeries extended;
+  extended.frames.reserve(series.frameCount() + 1);
+  extended.frames.push_back(result.reference);
+  extended.frames.insert(extended.frames.end(), series.frames.begin(), series.frames.end());
+  extended.time_s.push_back(series.time_s.front() - 1.0);
+  extended.time_s.insert(extended.time_s.end(), series.time_s.begin(), series.time_s.end());
+  const SeriesRegistrationResult to_frames =
+      registerSeries(extended, 0, options.frame_registration, nullptr, subRange(progress, 0.55, 1.0));
+  result.surfaces.triangles = result.reference_mesh.cells;
+  result.surfaces.time_s = series.time_s;
+  for (std::size_t f = 0; f < series.frameCount(); ++f) {
+    result.surfaces.points.push_back(mapPoints(to_frames.transforms[f + 1], result.reference_mesh.points));
+    result.summary.frame_registrations.push_back(to_frames.summaries[f + 1]);
+  }
+  result.summary.frames_time_s = secondsSince(start);
+}
+
+void requireUsableOptions(const SegmentationOptions& options, const ImageSeries& series) {
+  if (auto p = options.validate(); !p.empty()) throw InvalidOption("segmentation", p);
+  if (options.reference_frame < 0 || options.reference_frame >= static_cast<int>(series.frameCount()))
+    throw InvalidOption("--frame-ref", std::to_string(options.reference_frame) +
+                                           " is not a frame of the series (0.." +
+                                           std::to_string(series.frameCount() - 1) + ")");
+}
+
+}  // namespace
+
+std::string SegmentationOptions::validate() const {
+  if (auto p = frame_registration.validate(); !p.empty()) return "frame registration: " + p;
+  if (auto p = template_registration.validate(); !p.empty()) return "template registration: " + p;
+  if (auto p = template_image.validate(); !p.empty()) return "template: " + p;
+  if (auto p = template_mesh.validate(); !p.empty()) return "template mesh: " + p;
+  if (!(template_mask_margin_mm > 0)) return "template_mask_margin_mm must be positive";
+  return {};
+}
+
+void requireUsableSeries(const ImageSeries& series, const std::string& subject) {
+  if (series.frameCount() < 2)
+    throw InvalidInput(subject, "a series needs at least 2 frames, it has " +
+                                    std::to_string(series.frameCount()));
+  for (std::size_t f = 0; f < series.frameCount(); ++f) {
+    const ImageF& frame = series.frames[f];
+    if (frame.components != 1) throw InvalidInput(subject, "frames must be scalar images");
+    if (!frame.geometry.sameGrid(series.geometry()))
+      throw InvalidInput(subject, "frame " + std::to_string(f) + " is not on frame 0's grid");
+    if (hasNonFinite(frame))
+      throw InvalidInput(subject, "frame " + std::to_string(f) + " has NaN or infinite voxels");
+  }
+}
+
+ImageF buildReferenceImage(const ImageSeries& series, int reference_frame,
+                           const RegistrationOptions& options,
+                           std::vector<RegistrationSummary>* summaries,
+                           const ProgressCallback& progress) {
+  const SeriesRegistrationResult registered =
+      registerSeries(series, reference_frame, options, nullptr, subRange(progress, 0.0, 0.95));
+  const ImageGeometry& grid = series.frames.at(reference_frame).geometry;
+  std::vector<double> sum(grid.voxelCount(), 0.0);
+  std::vector<int> count(grid.voxelCount(), 0);
+  // Frames summed in frame order: the average is the same at any thread count.
+  for (std::size_t f = 0; f < series.frameCount(); ++f) {
+    const ImageF warped = warpImage(series.frames[f], registered.transforms[f], grid,
+                                    Interpolation::Linear, std::numeric_limits<float>::quiet_NaN());
+    for (std::size_t v = 0; v < warped.data.size(); ++v)
+      if (std::isfinite(warped.data[v])) {
+        sum[v] += warped.data[v];
+        ++count[v];
+      }
+  }
+  ImageF reference(grid);
+  const ImageF& own = series.frames[reference_frame];
+  for (std::size_t v = 0; v < sum.size(); ++v)
+    reference.data[v] = count[v] ? static_cast<float>(sum[v] / count[v]) : own.data[v];
+  if (summaries) *summaries = registered.summaries;
+  reportProgress(progress, 1.0, "reference");
+  return reference;
+}
+
+SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cylinder,
+                                 const SegmentationOptions& options,
+                                 const ProgressCallback& progress) {
+  requireUsableSeries(series, "series");
+  requireUsableOptions(options, series);
+  if (auto p = cylinder.validate(); !p.empty()) throw InvalidInput("cylinder", p);
+  requireCylinderInside(cylinder, series.geometry(), "cylinder");
+  SegmentationResult result;
+  auto start = Clock::now();
+  result.reference = buildReferenceImage(series, options.reference_frame, options.frame_registration,
+                                         &result.summary.reference_registrations,
+                                         subRange(progress, 0.0, 0.45));
+  result.summary.reference_time_s = secondsSince(start);
+  result.summary.intensities =
+      estimateTissueIntensities(result.reference, cylinder, options.template_image);
+  result.template_image = makeCylinderImage(result.reference.geometry, cylinder,
+                                            result.summary.intensities, options.template_image);
+  result.template_mesh = makeCylinderMesh(cylinder, options.template_mesh);
+  const LabelImage mask =
+      cylinderMask(result.template_image.geometry, cylinder,
+                   cylinder.radius_mm + options.template_image.wall_mm + options.template_mask_margin_mm);
+  propagate(series, options, &mask, result, progress);
+  return result;
+}
+
+SegmentationResult segmentSeries(const ImageSeries& series, const ImageF& template_image,
+                                 const TriangleMesh& template_mesh,
+                                 const SegmentationOptions& options,
+                                 const ProgressCallback& progress) {
+  requireUsableSeries(series, "series");
+  requireUsableOptions(options, series);
+  if (auto p = checkManifoldSurface(template_mesh); !p.empty())
+    throw InvalidInput("template mesh", p);
+  if (template_image.components != 1 || hasNonFinite(template_image))
+    throw InvalidInput("template image", "must be a scalar image with finite voxels");
+  SegmentationResult result;
+  auto start = Clock::now();
+  result.reference = buildReferenceImage(series, options.reference_frame, options.frame_registration,
+                                         &result.summary.reference_registrations,
+                                         subRange(progress, 0.0, 0.45));
+  result.summary.reference_time_s = secondsSince(start);
+  result.template_image = template_image;
+  result.template_mesh = template_mesh;
+  propagate(series, options, nullptr, result, progress);
+  return result;
+}
+
+Cylinder fitAxis(const std::vector<Vec3>& points_mm) {
+  if (points_mm.size() < 3) throw InvalidInput("mesh", "too few nodes to fit an axis");
+  Vec3 mean = Vec3::Zero();
+  for (const Vec3& p : points_mm) mean += p;
+  mean /= static_cast<double>(points_mm.size());
+  Mat3 scatter = Mat3::Zero();
+  for (const Vec3& p : points_mm) scatter += (p - mean) * (p - mean).transpose();
+  const Eigen::SelfAdjointEigenSolver<Mat3> eigen(scatter);
+  const Vec3 axis = eigen.eigenvectors().col(2);
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const Vec3& p : points_mm) {
+    const double t = (p - mean).dot(axis);
+    lo = std::min(lo, t);
+    hi = std::max(hi, t);
+  }
+  Cylinder c{mean + lo * axis, mean + hi * axis, 1.0};
+  double r = 0;
+  for (const Vec3& p : points_mm) r += c.radial_mm(p);
+  c.radius_mm = r / static_cast<double>(points_mm.size());
+  return c;
+}
+
+}  // namespace arteria::segmentation

@@ -1,0 +1,96 @@
+// Registration-based segmentation of a cine series (../shared/METHOD.md §2, seed §4):
+//
+//   1. reference: every frame registered to frame k, resampled onto it, averaged;
+//   2. template (a hollow-cylinder image with a lumen mesh, or the user's) registered to
+//      the reference: the template mesh is carried onto the reference;
+//   3. the reference registered to every frame (each starting from its neighbour's
+//      result): the reference mesh is carried through the cycle.
+//
+// Registrations follow ../shared/CONVENTIONS.md: registering F to R gives T mapping R's
+// space into F's, so meshes defined in R's space are moved by T (trilinear interpolation
+// of the control-grid displacement). The template is therefore the *reference* image of
+// step 2 and the cine reference the reference image of step 3.
+// All positions are physical LPS mm; times in s.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/image.hpp"
+#include "core/mesh.hpp"
+#include "core/progress.hpp"
+#include "registration/registration.hpp"
+#include "segmentation/cylinder_template.hpp"
+
+namespace arteria::segmentation {
+
+struct SegmentationOptions {
+  // Frame the reference image is built on (its grid and its position in the cycle).
+  int reference_frame = 0;
+  // Registration of each frame to the reference frame (step 1) and of the reference to
+  // each frame (step 3): small, smooth motions between images of the same contrast.
+  RegistrationOptions frame_registration;
+  // Registration of the template to the reference (step 2): a synthetic image against a
+  // real one, with a larger and less regular deformation (e.g. a coarctation).
+  RegistrationOptions template_registration;
+  // The cylinder template (when the template is built here).
+  TemplateOptions template_image;
+  CylinderMeshOptions template_mesh;
+  // Step 2 uses only template voxels within this distance (mm) outside the wall: the
+  // template's bath is infinite, the image's is not (air, other vessels).
+  double template_mask_margin_mm = 8.0;
+
+  // Empty if usable, else what is wrong (one line).
+  std::string validate() const;
+};
+
+struct SegmentationSummary {
+  TissueIntensities intensities;  // estimated for the cylinder template (defaults otherwise)
+  std::vector<RegistrationSummary> reference_registrations;  // step 1, per frame
+  RegistrationSummary template_registration;                 // step 2
+  std::vector<RegistrationSummary> frame_registrations;      // step 3, per frame
+  double reference_time_s = 0, template_time_s = 0, frames_time_s = 0;
+};
+
+struct SegmentationResult {
+  ImageF reference;             // on frame `reference_frame`'s grid
+  ImageF template_image;
+  TriangleMesh template_mesh;   // in the template's space
+  TriangleMesh reference_mesh;  // carried onto the reference
+  SurfaceSeries surfaces;       // one surface per frame, the series' times
+  SegmentationSummary summary;
+};
+
+// Step 1 alone: the reference image on frame `reference_frame`'s grid. A voxel whose
+// registered position falls outside a frame averages the frames that cover it.
+// `summaries` (optional) receives each frame's registration summary.
+ImageF buildReferenceImage(const ImageSeries& series, int reference_frame,
+                           const RegistrationOptions& options,
+                           std::vector<RegistrationSummary>* summaries = nullptr,
+                           const ProgressCallback& progress = {});
+
+// The whole pipeline with the cylinder template, built on the reference's grid with
+// intensities estimated from the reference along the cylinder.
+// Throws InvalidInput (series with fewer than 2 frames, NaN voxels, cylinder outside the
+// image), InvalidOption (options), Cancelled.
+SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cylinder,
+                                 const SegmentationOptions& options = {},
+                                 const ProgressCallback& progress = {});
+
+// The whole pipeline with the user's template image and lumen mesh (in that image's
+// space). Throws InvalidInput also for a non-manifold or empty mesh.
+SegmentationResult segmentSeries(const ImageSeries& series, const ImageF& template_image,
+                                 const TriangleMesh& template_mesh,
+                                 const SegmentationOptions& options = {},
+                                 const ProgressCallback& progress = {});
+
+// Throws InvalidInput naming `subject` unless `series` is usable here: at least two
+// frames, on one grid, scalar, finite voxels.
+void requireUsableSeries(const ImageSeries& series, const std::string& subject);
+
+// A straight axis through mesh nodes (principal direction of the node cloud, spanning the
+// nodes' extent along it; radius = mean distance of the nodes to it): the axis radii are
+// measured against when the template is not a cylinder.
+Cylinder fitAxis(const std::vector<Vec3>& points_mm);
+
+}  // namespace arteria::segmentation

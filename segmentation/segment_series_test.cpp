@@ -1,0 +1,98 @@
+#include "segmentation/segment_series.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/error.hpp"
+#include "phantom/mr_image.hpp"
+#include "phantom/phantom.hpp"
+
+namespace arteria::segmentation {
+namespace {
+
+struct Phantom {
+  phantom::PhantomOptions options;
+  std::unique_ptr<phantom::TubeModel> model;
+  ImageSeries cine;
+};
+
+Phantom smallPhantom(int frames) {
+  Phantom p;
+  p.options = phantom::presetOptions("small");
+  p.options.image.frames = frames;
+  p.options.image.frame_interval_s = 0.8 / frames;
+  p.model = std::make_unique<phantom::TubeModel>(p.options.model);
+  p.cine = phantom::renderCine(*p.model, p.options.image, 7);
+  return p;
+}
+
+// The tube's straight axis runs along +S through the origin.
+Cylinder phantomCylinder(const phantom::TubeModel& model, double margin_mm) {
+  const double half = 0.5 * model.length_mm() - margin_mm;
+  return {Vec3(0, 0, -half), Vec3(0, 0, half), 0.5 * model.options().tube.inner_diameter_mm};
+}
+
+TEST(ReferenceImage, AveragingRegisteredFramesReducesNoise) {
+  Phantom p = smallPhantom(4);
+  phantom::MrImageOptions clean = p.options.image;
+  clean.snr = 0;
+  const ImageSeries truth = phantom::renderCine(*p.model, clean, 7);
+  const ImageF reference = buildReferenceImage(p.cine, 0, {});
+  auto rms = [&](const ImageF& a) {
+    double s = 0;
+    for (std::size_t v = 0; v < a.data.size(); ++v) s += std::pow(a.data[v] - truth.frames[0].data[v], 2);
+    return std::sqrt(s / a.data.size());
+  };
+  EXPECT_LT(rms(reference), 0.75 * rms(p.cine.frames[0]));
+}
+
+// The accuracy of the whole chain on a few frames of the default phantom (the full
+// must-show measurement over 16 frames is tests/segment_accuracy.py).
+TEST(SegmentSeries, FollowsThePhantomsLumenRadius) {
+  Phantom p = smallPhantom(6);
+  const Cylinder cylinder = phantomCylinder(*p.model, 6.0);
+  const SegmentationResult result = segmentSeries(p.cine, cylinder);
+  ASSERT_EQ(result.surfaces.frameCount(), 6u);
+  double sum = 0;
+  std::size_t count = 0;
+  for (std::size_t f = 0; f < 6; ++f)
+    for (const Vec3& x : result.surfaces.points[f]) {
+      const auto tc = p.model->tubeCoordinates(x);
+      sum += std::abs(tc.r_mm - p.model->innerRadius_mm(tc.s_mm, p.cine.time_s[f]));
+      ++count;
+    }
+  const double mean_error = sum / count;
+  RecordProperty("mean_radial_error_mm", std::to_string(mean_error));
+  std::printf("mean |r - r_true| = %.4f mm\n", mean_error);
+  EXPECT_LT(mean_error, 0.1);
+}
+
+TEST(SegmentSeries, RefusesUnusableInputs) {
+  Phantom p = smallPhantom(2);
+  ImageSeries one = p.cine;
+  one.frames.resize(1);
+  one.time_s.resize(1);
+  const Cylinder inside = phantomCylinder(*p.model, 6.0);
+  EXPECT_THROW(segmentSeries(one, inside), InvalidInput);
+  Cylinder outside = inside;
+  outside.start_mm.x() += 40;
+  EXPECT_THROW(segmentSeries(p.cine, outside), InvalidInput);
+  TriangleMesh bad = makeCylinderMesh(inside);
+  std::swap(bad.cells[0][0], bad.cells[0][1]);
+  EXPECT_THROW(segmentSeries(p.cine, p.cine.frames[0], bad), InvalidInput);
+  SegmentationOptions options;
+  options.reference_frame = 5;
+  EXPECT_THROW(segmentSeries(p.cine, inside, options), InvalidOption);
+}
+
+TEST(FitAxis, RecoversACylindersAxisAndRadius) {
+  const Cylinder c{Vec3(1, 2, -10), Vec3(3, -1, 30), 7.0};
+  const Cylinder fit = fitAxis(makeCylinderMesh(c).points);
+  EXPECT_NEAR(std::abs(fit.axis().dot(c.axis())), 1.0, 1e-9);
+  EXPECT_NEAR(fit.radius_mm, 7.0, 1e-6);
+  EXPECT_NEAR(fit.length_mm(), c.length_mm(), 1e-6);
+}
+
+}  // namespace
+}  // namespace arteria::segmentation
