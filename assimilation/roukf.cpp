@@ -23,7 +23,7 @@ double secondsSince(Clock::time_point start) {
 // fixed order over particles and columns, so the result does not depend on the split.
 template <class F>
 void forRows(Eigen::Index n, F&& f) {
-  constexpr Eigen::Index kGrain = 8192;
+  constexpr Eigen::Index kGrain = 1024;  // a block of particles and L stays in L2
   if (n <= kGrain) {
     f(Eigen::Index{0}, n);
     return;
@@ -34,18 +34,51 @@ void forRows(Eigen::Index n, F&& f) {
                     });
 }
 
-// out(:, k) = Σ_i coeff(i, k) · in(:, i) over rows [b, e), summed in increasing i.
-void combineColumns(const Eigen::MatrixXd& in, const Eigen::MatrixXd& coeff, Eigen::MatrixXd& out,
-                    Eigen::Index b, Eigen::Index e) {
-  for (Eigen::Index k = 0; k < coeff.cols(); ++k) {
-    double* o = out.col(k).data();
-    for (Eigen::Index j = b; j < e; ++j) o[j] = 0;
-    for (Eigen::Index i = 0; i < in.cols(); ++i) {
-      const double c = coeff(i, k);
-      const double* x = in.col(i).data();
-      for (Eigen::Index j = b; j < e; ++j) o[j] += c * x[j];
+// o[j] = start[j] (0 if null) + Σ_t coeff[t] · src[t][j], t in increasing order, for j in
+// [b, e). Rows go in chunks of 8 whose partial sums stay in registers: one load per
+// multiply–add instead of three. Every row's sum has the same order whatever the chunking.
+void weightedSum(double* o, const double* start, const std::vector<const double*>& src,
+                 const double* coeff, Eigen::Index b, Eigen::Index e) {
+  constexpr int kChunk = 8;
+  const std::size_t terms = src.size();
+  Eigen::Index j = b;
+  for (; j + kChunk <= e; j += kChunk) {
+    double acc[kChunk];
+    for (int q = 0; q < kChunk; ++q) acc[q] = start ? start[j + q] : 0.0;
+    for (std::size_t t = 0; t < terms; ++t) {
+      const double c = coeff[t];
+      const double* x = src[t] + j;
+      for (int q = 0; q < kChunk; ++q) acc[q] += c * x[q];
     }
+    for (int q = 0; q < kChunk; ++q) o[j + q] = acc[q];
   }
+  for (; j < e; ++j) {
+    double acc = start ? start[j] : 0.0;
+    for (std::size_t t = 0; t < terms; ++t) acc += coeff[t] * src[t][j];
+    o[j] = acc;
+  }
+}
+
+std::vector<const double*> columns(const Eigen::MatrixXd& m) {
+  std::vector<const double*> c;
+  for (Eigen::Index i = 0; i < m.cols(); ++i) c.push_back(m.col(i).data());
+  return c;
+}
+
+// out[k][j] = Σ_i coeff(i, k) · in(j, i) for rows j in [b, e), summed in increasing i.
+void combineColumns(const Eigen::MatrixXd& in, const Eigen::MatrixXd& coeff,
+                    const std::vector<double*>& out, Eigen::Index b, Eigen::Index e) {
+  const std::vector<const double*> src = columns(in);
+  for (Eigen::Index k = 0; k < coeff.cols(); ++k)
+    weightedSum(out[static_cast<std::size_t>(k)], nullptr, src, coeff.col(k).data(), b, e);
+}
+
+// Column 0: the weights α (the mean); columns 1..p: α I(i)ᵀ (the basis).
+Eigen::MatrixXd meanAndBasisWeights(const SigmaPoints& sigma) {
+  Eigen::MatrixXd coeff(sigma.count(), sigma.dimension() + 1);
+  coeff.col(0).setConstant(sigma.alpha);
+  coeff.rightCols(sigma.dimension()) = sigma.alpha * sigma.points.transpose();
+  return coeff;
 }
 
 bool allFinite(const Eigen::VectorXd& v) { return v.allFinite(); }
@@ -119,40 +152,26 @@ void RoukfFilter::sample(Eigen::MatrixXd& particles) const {
   const Eigen::MatrixXd C = llt.matrixL();
   const Eigen::MatrixXd S = C * sigma_.points;  // p × r: x(i) = x⁺ + L S(:, i)
   const int r = sigma_.count();
-  particles.resize(n_, r);
+  if (particles.rows() != n_ || particles.cols() != r) particles.resize(n_, r);
+  const std::vector<const double*> basis = columns(L_);
   forRows(n_, [&](Eigen::Index b, Eigen::Index e) {
-    for (int i = 0; i < r; ++i) {
-      double* o = particles.col(i).data();
-      for (Eigen::Index j = b; j < e; ++j) o[j] = x_[j];
-      for (int k = 0; k < p_; ++k) {
-        const double s = S(k, i);
-        const double* l = L_.col(k).data();
-        for (Eigen::Index j = b; j < e; ++j) o[j] += l[j] * s;
-      }
-    }
+    for (int i = 0; i < r; ++i) weightedSum(particles.col(i).data(), x_.data(), basis, S.col(i).data(), b, e);
   });
 }
 
 void RoukfFilter::meanAndBasis(const Eigen::MatrixXd& particles) {
-  const int r = sigma_.count();
-  // Column 0: the weights α (mean); columns 1..p: α I(i)ᵀ (the basis L).
-  Eigen::MatrixXd coeff(r, p_ + 1);
-  coeff.col(0).setConstant(sigma_.alpha);
-  coeff.rightCols(p_) = sigma_.alpha * sigma_.points.transpose();
-  Eigen::MatrixXd out(n_, p_ + 1);
+  const Eigen::MatrixXd coeff = meanAndBasisWeights(sigma_);
+  std::vector<double*> out{x_.data()};
+  for (int k = 0; k < p_; ++k) out.push_back(L_.col(k).data());
   forRows(n_, [&](Eigen::Index b, Eigen::Index e) { combineColumns(particles, coeff, out, b, e); });
-  x_ = out.col(0);
-  L_ = out.rightCols(p_);
 }
 
 void RoukfFilter::correct(const Eigen::MatrixXd& Z, double time) {
   const Eigen::Index m = Z.rows();
-  const int r = sigma_.count();
-  Eigen::MatrixXd coeff(r, p_ + 1);
-  coeff.col(0).setConstant(sigma_.alpha);
-  coeff.rightCols(p_) = sigma_.alpha * sigma_.points.transpose();
   Eigen::MatrixXd zHL(m, p_ + 1);  // [z̄, HL]
-  combineColumns(Z, coeff, zHL, 0, m);
+  std::vector<double*> out;
+  for (int k = 0; k <= p_; ++k) out.push_back(zHL.col(k).data());
+  combineColumns(Z, meanAndBasisWeights(sigma_), out, 0, m);
 
   const auto weight = model_->weight(time);
   if (!weight || weight->size() != static_cast<std::size_t>(m))
@@ -205,22 +224,24 @@ void RoukfFilter::step(double time) {
     throw InvalidInput("ROUKF", fmt::format("step to t = {} s, not after the current {} s", time,
                                             time_));
   auto start = Clock::now();
-  Eigen::MatrixXd particles;
-  sample(particles);
+  sample(particles_);
   const bool has_data = model_->hasData(time);
-  Eigen::MatrixXd Z;
-  if (has_data) Z.resize(static_cast<Eigen::Index>(model_->observationSize(time)), sigma_.count());
+  if (has_data) {
+    const auto m = static_cast<Eigen::Index>(model_->observationSize(time));
+    if (observations_.rows() != m || observations_.cols() != sigma_.count())
+      observations_.resize(m, sigma_.count());
+  }
   summary_.filter_seconds += secondsSince(start);
 
   start = Clock::now();
-  ensemble_.propagate(time_, time, particles, has_data ? &Z : nullptr);
+  ensemble_.propagate(time_, time, particles_, has_data ? &observations_ : nullptr);
   summary_.model_seconds += secondsSince(start);
 
   start = Clock::now();
-  meanAndBasis(particles);
+  meanAndBasis(particles_);
   time_ = time;
   if (has_data) {
-    correct(Z, time);
+    correct(observations_, time);
     ++summary_.analyses;
   } else {
     Uinv_.setIdentity();

@@ -114,6 +114,8 @@ class RoukfFilter {
   Eigen::MatrixXd Uinv_;  // p × p
   std::vector<RoukfRecord> history_;
   RoukfSummary summary_;
+  // Scratch kept between steps: (p + 1) · n doubles are worth not re-faulting every step.
+  Eigen::MatrixXd particles_, observations_;
 };
 
 }  // namespace arteria::assimilation
