@@ -15,7 +15,7 @@ build=${FUZZ_BUILD_DIR:-$root/build-fuzz}
 seconds=${FUZZ_SECONDS:-60}
 python=/usr/bin/python3
 
-targets=(nifti_image metaimage)
+targets=(nifti_image metaimage mesh_vtk_xml mesh_vtk_legacy mesh_stl mesh_ply mesh_points_csv)
 
 seeds_nifti_image() {  # nibabel-written files: every dtype, qform/sform mixes, 4D, vectors, gz
   "$python" "$root/tests/oracles/nifti_oracle.py" make "$1" >/dev/null
@@ -47,6 +47,31 @@ mha("uchar2d.mha", 2, [5, 4], "MET_UCHAR", "B")
 mha("series4d.mha", 4, [3, 2, 2, 3], "MET_USHORT", "H", msb=True)
 mha("double3d.mha", 3, [2, 2, 2], "MET_DOUBLE", "d")
 EOF
+}
+
+# Mesh readers: seeds written by meshio and hand-encoded by tests/oracles/mesh_oracle.py.
+mesh_seeds() {  # DIR JOB... (oracle batch lines, {} stands for DIR)
+  local dir=$1
+  shift
+  printf '%s\n' "$@" | sed "s#{}#$dir#g" >"$dir/jobs.txt"
+  "$python" "$root/tests/oracles/mesh_oracle.py" batch "$dir/jobs.txt" >/dev/null 2>&1
+  rm -f "$dir"/*.json "$dir/jobs.txt"
+}
+seeds_mesh_vtk_xml() {
+  mesh_seeds "$1" "vtkxml {}/a.vtp {}/a.json vtp binary 0 UInt64 LittleEndian" \
+    "vtkxml {}/b.vtu {}/b.json vtu raw 1 UInt32 LittleEndian" \
+    "vtkxml {}/c.vtp {}/c.json vtp base64 1 UInt64 BigEndian" \
+    "vtkxml {}/d.vtu {}/d.json vtu ascii 0 UInt32 LittleEndian" "write {}/e.vtu zlib {}/e.json"
+}
+seeds_mesh_vtk_legacy() {
+  mesh_seeds "$1" "write {}/a-tri.vtk vtk42-ascii {}/a.json" "write {}/b-tet.vtk vtk42-binary {}/b.json" \
+    "write {}/c-tri.vtk vtk51-binary {}/c.json" "write {}/d-tet.vtk vtk51-ascii {}/d.json"
+}
+seeds_mesh_stl() { mesh_seeds "$1" "write {}/a.stl ascii {}/a.json" "write {}/b.stl binary {}/b.json"; }
+seeds_mesh_ply() { mesh_seeds "$1" "write {}/a.ply ascii {}/a.json" "write {}/b.ply binary {}/b.json"; }
+seeds_mesh_points_csv() {
+  printf 'x,y,z\n1,2,3\n-0.5,1e-3,4.25\n' >"$1/a.csv"
+  printf 'id,"z",x,y,label\r\n1,3,1,2,a\r\n\r\n# note\n2,6.5,4,5,b\n' >"$1/b.csv"
 }
 
 selected=("$@")
