@@ -558,6 +558,18 @@ TEST_F(ImageIoTest, BrokenNiftiFilesGiveIoErrorsNamingTheFile) {
   expectIoError(variant("image.png", good), "unknown image format");
 }
 
+TEST_F(ImageIoTest, SizesBeyondDim0AreIgnored) {  // a fuzzer finding: dim[4] = 0 with dim[0] = 3
+  const ImageF image = obliqueImage();
+  writeImage(dir_ / "good.nii", image);
+  std::string bytes = slurp(dir_ / "good.nii");
+  const std::int16_t zero = 0, big = 257;
+  std::memcpy(bytes.data() + 48, &zero, 2);
+  std::memcpy(bytes.data() + 52, &big, 2);
+  spit(dir_ / "odd.nii", bytes);
+  const ImageF back = readImage(dir_ / "odd.nii");
+  EXPECT_EQ(back.data, image.data);
+}
+
 TEST_F(ImageIoTest, BrokenMetaImageFilesGiveIoErrorsNamingTheFile) {
   writeImage(dir_ / "good.mha", obliqueImage(), ImageWriteOptions{PixelType::Float32, false});
   const std::string good = slurp(dir_ / "good.mha");
