@@ -9,7 +9,7 @@
 // The synthetic model is an explicit 3D diffusion on a cube of n cells whose diffusivity
 // per slab region is 0.15 / (1 + 2^−θ_k), driven through its bottom face; one model step
 // is `sweeps` 7-point stencil sweeps (a stand-in for the Krylov iterations of a real
-// solver step: the 3D FSI step does hundreds), observed on its top face (m = side² values,
+// solver step: the 3D FSI step does hundreds), observed on the plane next to the driven face (m = side² values,
 // W⁻¹ = Id / 0.01). Its cost per sweep is printed so that the overhead can be translated
 // to any other model.
 #include "assimilation/ensemble.hpp"
@@ -59,13 +59,15 @@ class DiffusionCube final : public Model {
   }
   std::size_t observationSize(double) const override { return std::size_t(side_) * side_; }
   void observe(std::span<double> z) const override {
-    std::copy_n(u_.begin() + std::size_t(side_ - 1) * side_ * side_, z.size(), z.begin());
+    std::copy_n(u_.begin() + std::size_t(kObservedPlane) * side_ * side_, z.size(), z.begin());
   }
   bool hasData(double) const override { return true; }
+  void data(double, std::span<double> y) const override { std::fill(y.begin(), y.end(), 0.05); }
   std::shared_ptr<const ObservationWeight> weight(double) const override { return weight_; }
 
  private:
   static constexpr double kDt = 1e-3;
+  static constexpr int kObservedPlane = 1;  // next to the driven face, so θ is observable
   void step() {
     const long s = side_, plane = s * s;
     double* u = u_.data();
