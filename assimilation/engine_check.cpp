@@ -2,8 +2,10 @@
 // and stiffness exponents with star points) with one ensemble engine and writes every
 // number of the result as hexadecimal doubles, so that two engines can be compared bit for
 // bit with a plain file comparison (see mpi_identity_test.cmake).
-//   assimilation_engine_check --engine serial|threads|mpi --out FILE
-// Under mpirun with --engine mpi, rank 0 runs the filter and writes FILE.
+//   assimilation_engine_check --engine serial|threads|mpi --out FILE [--fail-on-rank R]
+// Under mpirun with --engine mpi, rank 0 runs the filter and writes FILE. --fail-on-rank
+// makes every particle on rank R throw, to check that the error reaches rank 0 and that
+// nothing hangs.
 #include "assimilation/clamped_bar.hpp"
 #include "assimilation/ensemble.hpp"
 #include "assimilation/roukf.hpp"
@@ -11,7 +13,10 @@
 #include "assimilation/ensemble_mpi.hpp"
 #endif
 
+#include "core/error.hpp"
+
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <string>
@@ -24,6 +29,29 @@ void print(std::FILE* f, const char* name, const Eigen::MatrixXd& m) {
   std::fprintf(f, "%s %ld %ld\n", name, static_cast<long>(m.rows()), static_cast<long>(m.cols()));
   for (Eigen::Index i = 0; i < m.size(); ++i) std::fprintf(f, "%a\n", m.data()[i]);
 }
+
+// Forwards to a model and fails in advanceTo: an error raised on a worker rank.
+class FailingModel final : public Model {
+ public:
+  explicit FailingModel(std::unique_ptr<Model> inner) : inner_(std::move(inner)) {}
+  std::size_t stateSize() const override { return inner_->stateSize(); }
+  std::size_t parameterCount() const override { return inner_->parameterCount(); }
+  double time() const override { return inner_->time(); }
+  void getState(std::span<double> x) const override { inner_->getState(x); }
+  void setState(std::span<const double> x, double t) override { inner_->setState(x, t); }
+  void advanceTo(double) override {
+    throw arteria::InvalidInput("failing model", "synthetic failure");
+  }
+  std::size_t observationSize(double t) const override { return inner_->observationSize(t); }
+  void observe(std::span<double> z) const override { inner_->observe(z); }
+  bool hasData(double t) const override { return inner_->hasData(t); }
+  std::shared_ptr<const ObservationWeight> weight(double t) const override {
+    return inner_->weight(t);
+  }
+
+ private:
+  std::unique_ptr<Model> inner_;
+};
 
 ModelFactory barFactory(ClampedBarParameter parameter, int steps) {
   ClampedBarOptions o;
@@ -62,9 +90,11 @@ void runCase(const Case& c, Ensemble& ensemble, const ModelFactory& factory, std
 
 int main(int argc, char** argv) {
   std::string engine = "serial", path;
+  int fail_rank = -1;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--engine")) engine = argv[i + 1];
     else if (!std::strcmp(argv[i], "--out")) path = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--fail-on-rank")) fail_rank = std::atoi(argv[i + 1]);
   }
   if (path.empty()) {
     std::fprintf(stderr, "usage: %s --engine serial|threads|mpi --out FILE\n", argv[0]);
@@ -80,7 +110,11 @@ int main(int argc, char** argv) {
         MPI_Comm_rank(MPI_COMM_WORLD, &rank);
         std::FILE* out = rank == 0 ? std::fopen(path.c_str(), "w") : nullptr;
         for (const Case& c : kCases) {
-          const ModelFactory factory = barFactory(c.parameter, kSteps);
+          const ModelFactory bar = barFactory(c.parameter, kSteps);
+          const ModelFactory factory =
+              rank != fail_rank ? bar : ModelFactory([bar]() -> std::unique_ptr<Model> {
+                return std::make_unique<FailingModel>(bar());
+              });
           MpiEnsemble ensemble(factory, MPI_COMM_WORLD);
           if (ensemble.isRoot()) {
             try {

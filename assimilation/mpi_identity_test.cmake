@@ -23,3 +23,12 @@ if(NOT rc EQUAL 0)
 endif()
 file(SIZE ${OUT}/serial.txt size)
 message(STATUS "serial and MPI (2 ranks) identical, ${size} bytes compared")
+
+# A model failing on rank 1 must surface on rank 0 as an error naming the rank, not a hang.
+execute_process(COMMAND ${MPIEXEC} --allow-run-as-root --oversubscribe -np 2
+                        ${CHECK} --engine mpi --out ${OUT}/failing.txt --fail-on-rank 1
+                RESULT_VARIABLE rc ERROR_VARIABLE log TIMEOUT 60)
+if(rc EQUAL 0 OR NOT log MATCHES "rank 1: failing model: synthetic failure")
+  message(FATAL_ERROR "a failure on rank 1 was not reported by rank 0 (rc ${rc}):\n${log}")
+endif()
+message(STATUS "failure on rank 1 reported: ${log}")
