@@ -134,10 +134,11 @@ void requireCylinderInside(const Cylinder& cylinder, const ImageGeometry& geomet
       for (int a = 0; a < geometry.dimension; ++a)
         if (index[a] < -0.5 || index[a] > geometry.size[a] - 0.5) {
           std::ostringstream msg;
-          msg << "cylinder (" << end.transpose() << ") to ("
-              << (&end == &cylinder.start_mm ? cylinder.end_mm : cylinder.start_mm).transpose()
-              << ") radius " << cylinder.radius_mm << " mm lies outside the image (point "
-              << p.transpose() << " mm is at voxel index " << index.transpose() << ")";
+          const Eigen::IOFormat csv(Eigen::StreamPrecision, Eigen::DontAlignCols, ",", ",");
+          msg << "cylinder (" << cylinder.start_mm.format(csv) << ") to ("
+              << cylinder.end_mm.format(csv) << ") radius " << cylinder.radius_mm 
+              << " mm lies outside the image (point (" << p.format(csv)
+              << ") mm is at voxel index (" << index.format(csv) << "))";
           throw InvalidInput(subject, msg.str());
         }
     }

@@ -1,0 +1,24 @@
+# arteria-segment end-to-end: accuracy against arteria-phantom's truth (the must-show
+# targets of issue 6, scored by tests/segment_accuracy.py) and bad input.
+set(seg_e2e ${CMAKE_CURRENT_SOURCE_DIR}/segment_e2e.sh ${CMAKE_BINARY_DIR}/bin ${ARTERIA_TEST_PYTHON}
+    ${PROJECT_SOURCE_DIR})
+
+add_test(NAME segment_bad_input
+  COMMAND ${ARTERIA_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/segment_bad_input.py
+          ${CMAKE_BINARY_DIR}/bin ${CMAKE_CURRENT_BINARY_DIR}/segment_bad_input)
+
+# 3D-volume mode: 1.5 mm in-plane voxels, 3 mm slices, 16 frames over one cycle, flow-varying
+# lumen brightness, ±10% bias, SNR 20 (the phantom's defaults). Targets: mean radial error
+# <= 0.1 mm, pulsation amplitude within 5% per region, no frame worse than 2x the mean.
+add_test(NAME segment_volume_accuracy
+  COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume small "{}"
+          0,0,-42,0,0,42,9.25
+          -- --max-mean-error 0.1 --max-amplitude-error 0.05 --max-frame-ratio 2)
+
+# The seed's protocol: 13 slices of 8 mm at 20 mm, 1.8 x 2.5 mm pixels; 20 frames 40 ms
+# apart to keep the test short (the bench runs 60 frames at 10 ms).
+add_test(NAME segment_slices_accuracy
+  COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_slices seed
+          "{\"image\": {\"frames\": 20, \"frame_interval_s\": 0.04}}" 0,0,-110,0,0,110,9.25
+          -- --in-slices --max-mean-error 0.1 --max-amplitude-error 0.05 --max-frame-ratio 2)
+set_tests_properties(segment_volume_accuracy segment_slices_accuracy PROPERTIES TIMEOUT 900)
