@@ -103,6 +103,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: sdf_bench LABELS_OUT.raw\n");
     return 2;
   }
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);
   // Surfaces: a torus (closed; 50k and 500k triangles) and an open tube (the vessel case).
   const TriangleMesh torus50k = test_surfaces::torus(35, 15, 250, 100);
   const TriangleMesh torus500k = test_surfaces::torus(35, 15, 1000, 250);

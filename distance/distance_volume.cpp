@@ -1,6 +1,5 @@
 #include "distance/distance_volume.hpp"
 
-#include <tbb/blocked_range2d.h>
 #include <tbb/parallel_for.h>
 
 #include <chrono>
@@ -18,59 +17,82 @@ std::string DistanceVolumeOptions::validate() const {
 
 namespace {
 
-constexpr int kBlock = 8;  // voxels per block edge: the unit of work and of far-field culling
+constexpr int kBlock = 4;  // voxels per block edge: the unit of far-field culling
 
 struct BlockCounts {
   std::size_t exact = 0, clamped = 0;
 };
 
-// Fills one block. Voxels are visited row by row, each query hinted with the previous
-// voxel's closest triangle (a tight bound, so little of the tree is visited; the hint does
-// not change the answer). For the winding-number rule the sign is carried along a row while
-// the step is shorter than the known distance: the ball of that radius holds no surface, so
-// both voxels lie on the same side of it.
+// What a block hands to the next one along its row (blocks of a row are filled in order, so
+// this is deterministic). For the winding-number rule a sign is carried between two points
+// when their distance is below the surface-free radius known around either of them: the
+// segment then cannot cross the surface.
+struct Carry {
+  bool valid = false;
+  Vec3 point = Vec3::Zero();
+  double clear = 0;  // no surface within this radius of `point`
+  bool negative = false;
+  int hint = -1;     // a nearby triangle, for the pseudonormal rule's unbounded queries
+};
+
+bool carried(const Carry& c, const Vec3& p, double clear) {
+  return c.valid && (p - c.point).norm() < std::max(c.clear, clear);
+}
+
+// Fills one block; voxel queries are hinted with the previous voxel's closest triangle (a
+// tight bound, so little of the tree is visited; the hint does not change the answer).
 BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g, const Mat3& m,
                       double band, const std::array<int, 3>& lo, const std::array<int, 3>& hi,
-                      ImageF& out) {
+                      Carry& carry, ImageF& out) {
   BlockCounts counts;
   const bool narrow = std::isfinite(band);
+  const bool winding = f.rule == SignRule::WindingNumber;
   const Vec3 centre_index(0.5 * (lo[0] + hi[0] - 1), 0.5 * (lo[1] + hi[1] - 1), 0.5 * (lo[2] + hi[2] - 1));
   const Vec3 centre = g.origin + m * centre_index;
   const double half_diagonal = 0.5 * (m * Vec3(hi[0] - lo[0] - 1, hi[1] - lo[1] - 1, hi[2] - lo[2] - 1)).norm();
   const std::size_t voxels = static_cast<std::size_t>(hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
-  const SignRule rule = f.rule;
 
-  double centre_distance = INFINITY;
-  if (narrow || rule == SignRule::WindingNumber) {
+  double centre_clear = 0;  // known surface-free radius around the centre
+  if (narrow || winding) {
     const double bound = narrow ? band + half_diagonal : INFINITY;
-    const ClosestHit hit = f.closest(centre, bound * bound);
-    if (hit.triangle >= 0) centre_distance = std::sqrt(hit.squared_distance);
+    const ClosestHit hit = f.closest(centre, bound * bound, carry.hint);
+    centre_clear = hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : bound;
+    if (hit.triangle >= 0) carry.hint = hit.triangle;
   }
-  if (narrow && centre_distance > band + half_diagonal) {
+  // Sign at the centre when the block holds no surface (exact for the winding rule).
+  auto centreNegative = [&] {
     bool negative = false;
-    if (rule == SignRule::WindingNumber) negative = f.insideByWinding(centre);
-    if (rule == SignRule::Pseudonormal) negative = f.negative(centre, f.closest(centre));
-    const float value = static_cast<float>(negative ? -band : band);
+    if (winding) {
+      negative = carried(carry, centre, centre_clear) ? carry.negative : f.insideByWinding(centre);
+      carry = {true, centre, centre_clear, negative, carry.hint};
+    } else if (f.rule == SignRule::Pseudonormal) {
+      const ClosestHit hit = f.closest(centre, INFINITY, carry.hint);
+      carry.hint = hit.triangle;
+      negative = f.negative(centre, hit);
+    }
+    return negative;
+  };
+  if (narrow && centre_clear >= band + half_diagonal) {
+    const float value = static_cast<float>(centreNegative() ? -band : band);
     for (int k = lo[2]; k < hi[2]; ++k)
       for (int j = lo[1]; j < hi[1]; ++j)
         for (int i = lo[0]; i < hi[0]; ++i) out.at(i, j, k) = value;
     counts.clamped = voxels;
     return counts;
   }
-  // A block whose centre is farther from the surface than its corners has one sign.
-  const bool block_sign = rule == SignRule::WindingNumber && centre_distance > half_diagonal;
-  const bool block_negative = block_sign && f.insideByWinding(centre);
-  const double step = g.spacing[0];
-  int hint = -1;
+  const bool block_sign = winding && centre_clear > half_diagonal;
+  const bool block_negative = block_sign && centreNegative();
+  if (!block_sign) carry.valid = false;
+  int hint = carry.hint;
+  Carry slice_start, row_start;  // first voxel of the previous slice / row, winding rule
   for (int k = lo[2]; k < hi[2]; ++k)
     for (int j = lo[1]; j < hi[1]; ++j) {
-      bool previous_negative = false;
-      double previous_clear = -1;  // known surface-free radius around the previous voxel
+      Carry previous = j > lo[1] ? row_start : slice_start;
       for (int i = lo[0]; i < hi[0]; ++i) {
         const Vec3 p = g.origin + m * Vec3(i, j, k);
         double d;
         bool negative = false;
-        if (rule == SignRule::Pseudonormal) {
+        if (f.rule == SignRule::Pseudonormal) {
           const ClosestHit hit = f.closest(p, INFINITY, hint);
           hint = hit.triangle;
           d = std::sqrt(hit.squared_distance);
@@ -79,17 +101,20 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
           const ClosestHit hit = f.closest(p, narrow ? band * band : INFINITY, hint);
           if (hit.triangle >= 0) hint = hit.triangle;
           d = hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : INFINITY;
-          const double clear = std::min(d, narrow ? band : d);
-          if (rule == SignRule::WindingNumber && d > 0) {
+          const double clear = std::min(d, band);
+          if (winding && d > 0) {
             if (block_sign)
               negative = block_negative;
-            else if (previous_clear >= 0 && step < std::max(previous_clear, clear))
-              negative = previous_negative;
+            else if (carried(previous, p, clear))
+              negative = previous.negative;
             else
               negative = f.insideByWinding(p);
           }
-          previous_clear = clear;
-          previous_negative = negative;
+          previous = {true, p, clear, negative, -1};
+          if (i == lo[0]) {
+            row_start = previous;
+            if (j == lo[1]) slice_start = previous;
+          }
         }
         if (d > band) {
           out.at(i, j, k) = static_cast<float>(negative ? -band : band);
@@ -100,6 +125,7 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
         }
       }
     }
+  carry.hint = hint;
   return counts;
 }
 
@@ -118,18 +144,17 @@ ImageF signedDistanceVolume(const SignedDistanceField& field, const ImageGeometr
   std::vector<BlockCounts> counts(static_cast<std::size_t>(blocks[0]) * blocks[1] * blocks[2]);
   for (int kb = 0; kb < blocks[2]; ++kb) {
     reportProgress(progress, static_cast<double>(kb) / blocks[2], "distance volume");
-    tbb::parallel_for(tbb::blocked_range2d<int>(0, blocks[1], 0, blocks[0]),
-                      [&](const tbb::blocked_range2d<int>& r) {
-                        for (int jb = r.rows().begin(); jb != r.rows().end(); ++jb)
-                          for (int ib = r.cols().begin(); ib != r.cols().end(); ++ib) {
-                            const std::array<int, 3> lo{ib * kBlock, jb * kBlock, kb * kBlock};
-                            const std::array<int, 3> hi{std::min(grid.size[0], lo[0] + kBlock),
-                                                        std::min(grid.size[1], lo[1] + kBlock),
-                                                        std::min(grid.size[2], lo[2] + kBlock)};
-                            counts[(static_cast<std::size_t>(kb) * blocks[1] + jb) * blocks[0] + ib] =
-                                fillBlock(field.impl(), grid, m, options.band_mm, lo, hi, out);
-                          }
-                    });
+    // One task per row of blocks, filled in order (the carry makes the row sequential).
+    tbb::parallel_for(0, blocks[1], [&](int jb) {
+      Carry carry;
+      for (int ib = 0; ib < blocks[0]; ++ib) {
+        const std::array<int, 3> lo{ib * kBlock, jb * kBlock, kb * kBlock};
+        const std::array<int, 3> hi{std::min(grid.size[0], lo[0] + kBlock), std::min(grid.size[1], lo[1] + kBlock),
+                                    std::min(grid.size[2], lo[2] + kBlock)};
+        counts[(static_cast<std::size_t>(kb) * blocks[1] + jb) * blocks[0] + ib] =
+            fillBlock(field.impl(), grid, m, options.band_mm, lo, hi, carry, out);
+      }
+    });
   }
   reportProgress(progress, 1.0, "distance volume");
   if (summary) {

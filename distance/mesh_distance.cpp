@@ -50,11 +50,12 @@ TriangleClosest closestOnSegment(const Vec3& p, const Vec3& a, const Vec3& b, in
 
 }  // namespace
 
-TriangleClosest closestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b,
-                                       const Vec3& c) {
+namespace {
+// `thin`: thinness(a, b, c) <= kSliver (precomputed for the BVH's triangles).
+TriangleClosest closestPoint(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, bool thin_triangle) {
   const Vec3 ab = b - a, ac = c - a;
-  const double thin = thinness(a, b, c);
-  if (thin <= kSliver) {
+  if (thin_triangle) {
+    const double thin = thinness(a, b, c);
     // Slivers: the Voronoi-region products below cancel catastrophically, so take the
     // nearest of the three edges and, if it lands inside, the projection on the plane.
     TriangleClosest best = closestOnSegment(p, a, b, 0);
@@ -118,6 +119,11 @@ TriangleClosest closestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3&
   r.local = -1;
   r.squared_distance = (p - r.point).squaredNorm();
   return r;
+}
+}  // namespace
+
+TriangleClosest closestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  return closestPoint(p, a, b, c, thinness(a, b, c) <= kSliver);
 }
 
 std::string SurfaceTopology::brief() const {
@@ -253,8 +259,70 @@ void buildBvh(SignedDistanceField::Impl& impl) {
   impl.nodes.reserve(2 * nt / std::max(1, impl.options.leaf_size) + 2);
   const int leaf = std::max(1, impl.options.leaf_size);
 
-  // Median split along the widest centroid extent; deterministic (nth_element on a total
-  // order: coordinate, then cell index).
+  std::vector<std::array<Vec3, 2>> box(nt);
+  for (int t = 0; t < nt; ++t) {
+    box[t] = {pts[cells[t][0]], pts[cells[t][0]]};
+    for (int k = 1; k < 3; ++k) {
+      box[t][0] = box[t][0].cwiseMin(pts[cells[t][k]]);
+      box[t][1] = box[t][1].cwiseMax(pts[cells[t][k]]);
+    }
+  }
+  // Surface-area heuristic over 16 centroid bins per axis (fewer overlapping boxes than a
+  // median split, so fewer nodes visited per query); median split when binning cannot
+  // separate. Deterministic: a pure function of the input order.
+  auto splitPosition = [&](int begin, int end, const Vec3& clo, const Vec3& chi) {
+    constexpr int kBins = 16;
+    auto area = [](const Vec3& lo, const Vec3& hi) {
+      const Vec3 d = (hi - lo).cwiseMax(0.0);
+      return d.x() * d.y() + d.y() * d.z() + d.z() * d.x();
+    };
+    double best_cost = INFINITY;
+    int best_axis = -1, best_bin = 0;
+    for (int axis = 0; axis < 3; ++axis) {
+      const double extent = chi[axis] - clo[axis];
+      if (!(extent > 0)) continue;
+      std::array<int, kBins> count{};
+      std::array<Vec3, kBins> blo, bhi;
+      blo.fill(Vec3::Constant(INFINITY));
+      bhi.fill(Vec3::Constant(-INFINITY));
+      for (int i = begin; i < end; ++i) {
+        const int t = order[i];
+        const int b = std::min(kBins - 1, static_cast<int>(kBins * (centroid[t][axis] - clo[axis]) / extent));
+        ++count[b];
+        blo[b] = blo[b].cwiseMin(box[t][0]);
+        bhi[b] = bhi[b].cwiseMax(box[t][1]);
+      }
+      std::array<double, kBins> right_cost{};
+      Vec3 lo = Vec3::Constant(INFINITY), hi = Vec3::Constant(-INFINITY);
+      int n = 0;
+      for (int b = kBins - 1; b > 0; --b) {
+        lo = lo.cwiseMin(blo[b]), hi = hi.cwiseMax(bhi[b]), n += count[b];
+        right_cost[b] = n ? n * area(lo, hi) : 0.0;
+      }
+      lo = Vec3::Constant(INFINITY), hi = Vec3::Constant(-INFINITY), n = 0;
+      for (int b = 0; b + 1 < kBins; ++b) {
+        lo = lo.cwiseMin(blo[b]), hi = hi.cwiseMax(bhi[b]), n += count[b];
+        if (n == 0 || n == end - begin) continue;
+        const double cost = n * area(lo, hi) + right_cost[b + 1];
+        if (cost < best_cost) best_cost = cost, best_axis = axis, best_bin = b;
+      }
+    }
+    if (best_axis >= 0) {
+      const double extent = chi[best_axis] - clo[best_axis];
+      auto left = [&](int t) {
+        return std::min(kBins - 1, static_cast<int>(kBins * (centroid[t][best_axis] - clo[best_axis]) / extent)) <= best_bin;
+      };
+      const int mid = static_cast<int>(std::partition(order.begin() + begin, order.begin() + end, left) - order.begin());
+      if (mid > begin && mid < end) return mid;
+    }
+    int axis;
+    (chi - clo).maxCoeff(&axis);
+    const int mid = begin + (end - begin) / 2;
+    std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end, [&](int x, int y) {
+      return centroid[x][axis] != centroid[y][axis] ? centroid[x][axis] < centroid[y][axis] : x < y;
+    });
+    return mid;
+  };
   auto build = [&](auto&& self, int begin, int end) -> void {
     const int index = static_cast<int>(impl.nodes.size());
     impl.nodes.emplace_back();
@@ -274,15 +342,7 @@ void buildBvh(SignedDistanceField::Impl& impl) {
       impl.nodes[index].count = end - begin;
       return;
     }
-    int axis;
-    (chi - clo).maxCoeff(&axis);
-    const int mid = begin + (end - begin) / 2;
-    std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end,
-                     [&](int x, int y) {
-                       return centroid[x][axis] != centroid[y][axis]
-                                  ? centroid[x][axis] < centroid[y][axis]
-                                  : x < y;
-                     });
+    const int mid = splitPosition(begin, end, clo, chi);
     self(self, begin, mid);
     impl.nodes[index].first = static_cast<int>(impl.nodes.size());
     self(self, mid, end);
@@ -291,7 +351,7 @@ void buildBvh(SignedDistanceField::Impl& impl) {
   impl.packed.resize(nt);
   for (int i = 0; i < nt; ++i) {
     const auto& c = cells[order[i]];
-    impl.packed[i] = {pts[c[0]], pts[c[1]], pts[c[2]], order[i]};
+    impl.packed[i] = {pts[c[0]], pts[c[1]], pts[c[2]], order[i], thinness(pts[c[0]], pts[c[1]], pts[c[2]]) <= kSliver};
   }
 
   // Winding-number far field, children before parents (reverse depth-first order).
@@ -345,7 +405,7 @@ ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared,
   ClosestHit best;
   best.squared_distance = max_squared;
   auto consider = [&](const PackedTriangle& t) {
-    const TriangleClosest r = closestPointOnTriangle(p, t.a, t.b, t.c);
+    const TriangleClosest r = closestPoint(p, t.a, t.b, t.c, t.thin);
     if (r.squared_distance < best.squared_distance ||
         (r.squared_distance == best.squared_distance && (best.triangle < 0 || t.id < best.triangle))) {
       best.squared_distance = r.squared_distance;
@@ -355,7 +415,8 @@ ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared,
   };
   if (hint >= 0) {
     const auto& c = cells[hint];
-    consider({points[c[0]], points[c[1]], points[c[2]], hint});
+    consider({points[c[0]], points[c[1]], points[c[2]], hint,
+              thinness(points[c[0]], points[c[1]], points[c[2]]) <= kSliver});
   }
   int stack[128];
   double stack_d2[128];

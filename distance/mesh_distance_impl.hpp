@@ -20,7 +20,8 @@ struct BvhNode {
 // Triangles in leaf order with their vertices inline, for cache locality.
 struct PackedTriangle {
   Vec3 a, b, c;
-  int id;  // index into the mesh's cells
+  int id;     // index into the mesh's cells
+  bool thin;  // sliver or needle: closest point by the robust path
 };
 
 // Far-field data of a node for the hierarchical winding number.
