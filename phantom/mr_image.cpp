@@ -8,6 +8,8 @@
 #include <cmath>
 #include <numbers>
 
+#include <fmt/format.h>
+
 #include "core/error.hpp"
 
 namespace arteria::phantom {
@@ -135,7 +137,7 @@ std::string validate(const MrImageOptions& o, const TubeModel& m) {
   }
   if (!std::isfinite(o.bath_radius_mm) || o.bath_radius_mm <= outer + 1.0)
     return "image.bath_radius_mm: must exceed the tube's outer radius plus 1 mm (" +
-           std::to_string(outer + 1.0) + " mm)";
+           fmt::format("{:.4g}", outer + 1.0) + " mm)";
   return {};
 }
 

@@ -8,6 +8,8 @@
 #include <sstream>
 
 #include "core/atomic_file.hpp"
+#include <fmt/format.h>
+
 #include "core/error.hpp"
 #include "phantom/mr_image.hpp"
 
@@ -143,8 +145,8 @@ PvEstimate estimatePvModulus(const std::vector<PvSample>& samples, const PvEstim
   }
   if (!(p_hi > p_lo)) throw InvalidInput("pressure-volume data", "all pressures are equal");
   if (!std::isfinite(o.at_mmHg) || o.at_mmHg < p_lo || o.at_mmHg > p_hi)
-    throw InvalidOption("--at", std::to_string(o.at_mmHg) + " mmHg is outside the sampled range [" +
-                                    std::to_string(p_lo) + ", " + std::to_string(p_hi) + "] mmHg");
+    throw InvalidOption("--at", fmt::format("{:.4g}", o.at_mmHg) + " mmHg is outside the sampled range [" +
+                                    fmt::format("{:.4g}", p_lo) + ", " + fmt::format("{:.4g}", p_hi) + "] mmHg");
   PvEstimate e;
   // Centred, scaled abscissa keeps the Vandermonde matrix well conditioned.
   e.centre_mmHg = 0.5 * (p_lo + p_hi);
@@ -167,7 +169,7 @@ PvEstimate estimatePvModulus(const std::vector<PvSample>& samples, const PvEstim
   const PvEstimateRow at = row(o.at_mmHg);
   if (!(at.dVdp_mL_per_mmHg > 0))
     throw InvalidInput("pressure-volume data", "the fitted volume does not increase with pressure at " +
-                                                   std::to_string(o.at_mmHg) + " mmHg");
+                                                   fmt::format("{:.4g}", o.at_mmHg) + " mmHg");
   e.E_at_MPa = at.E_MPa;
   const int steps = static_cast<int>(std::floor((p_hi - p_lo) / o.table_step_mmHg + 1e-9));
   for (int i = 0; i <= steps; ++i) e.table.push_back(row(p_lo + i * o.table_step_mmHg));

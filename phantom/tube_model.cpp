@@ -4,6 +4,8 @@
 #include <cmath>
 #include <numbers>
 
+#include <fmt/format.h>
+
 #include "core/error.hpp"
 
 namespace arteria::phantom {
@@ -30,9 +32,9 @@ std::string validate(const TubeModelOptions& o) {
     return problem("tube.inner_diameter_mm", "must be positive");
   if (!finite(t.wall_mm) || t.wall_mm <= 0) return problem("tube.wall_mm", "must be positive");
   if (t.wall_mm >= t.inner_diameter_mm / 2)
-    return problem("tube.wall_mm", "wall (" + std::to_string(t.wall_mm) +
+    return problem("tube.wall_mm", "wall (" + fmt::format("{:.4g}", t.wall_mm) +
                                        " mm) must be thinner than the inner radius (" +
-                                       std::to_string(t.inner_diameter_mm / 2) +
+                                       fmt::format("{:.4g}", t.inner_diameter_mm / 2) +
                                        " mm) for the thin-walled law");
   if (!finite(t.length_mm) || t.length_mm <= 0) return problem("tube.length_mm", "must be positive");
   if (!finite(t.curvature_radius_mm) || t.curvature_radius_mm < 0 ||
@@ -54,7 +56,7 @@ std::string validate(const TubeModelOptions& o) {
   for (std::size_t k = 0; k < r.region_E_MPa.size(); ++k)
     if (!finite(r.region_E_MPa[k]) || r.region_E_MPa[k] <= 0)
       return problem("regions.region_E_MPa", "value " + std::to_string(k) + " (" +
-                                                 std::to_string(r.region_E_MPa[k]) +
+                                                 fmt::format("{:.4g}", r.region_E_MPa[k]) +
                                                  ") must be positive");
   if (!finite(r.transition_mm) || r.transition_mm < 0 || r.transition_mm >= t.length_mm / r.count)
     return problem("regions.transition_mm", "must be in [0, region length)");
@@ -101,7 +103,7 @@ std::string validate(const TubeModelOptions& o) {
   const double load = (1 - t.poisson / 2) * (t.inner_diameter_mm / 2) *
                       (p_max - t.reference_pressure_mmHg) * kMPaPerMmHg / (e_min * t.wall_mm);
   if (load > 1.0 / 3.0)
-    return problem("regions.E_MPa", "modulus " + std::to_string(e_min) +
+    return problem("regions.E_MPa", "modulus " + fmt::format("{:.4g}", e_min) +
                                         " MPa is too small for the systolic pressure (radius "
                                         "would grow by more than 50 %)");
   return {};
