@@ -34,21 +34,45 @@ void forRows(Eigen::Index n, F&& f) {
                     });
 }
 
-// o[j] = start[j] (0 if null) + Σ_t coeff[t] · src[t][j], t in increasing order, for j in
-// [b, e). Rows go in chunks of 8 whose partial sums stay in registers: one load per
-// multiply–add instead of three. Every row's sum has the same order whatever the chunking.
-void weightedSum(double* o, const double* start, const std::vector<const double*>& src,
-                 const double* coeff, Eigen::Index b, Eigen::Index e) {
+// One output column as a weighted sum of input columns. Terms with a zero coefficient are
+// dropped: the simplex points, and C I with C lower triangular, are about half zeros
+// (I(i)_k = 0 for k < i − 1), which halves the algebra (canonical and star: more).
+struct Combination {
+  double* out = nullptr;
+  const double* start = nullptr;  // added first if not null
+  std::vector<double> coeff;
+  std::vector<const double*> src;
+};
+
+Combination combination(double* out, const double* start, const Eigen::MatrixXd& in,
+                        const double* coeff) {
+  Combination c{out, start, {}, {}};
+  for (Eigen::Index t = 0; t < in.cols(); ++t)
+    if (coeff[t] != 0.0) {
+      c.coeff.push_back(coeff[t]);
+      c.src.push_back(in.col(t).data());
+    }
+  return c;
+}
+
+// out[j] = start[j] + Σ_t coeff[t] · src[t][j], t in increasing order, for j in [b, e).
+// Rows go in chunks of 8 whose partial sums stay in registers (one load per multiply–add
+// instead of three); every row's sum has the same order whatever the chunking.
+void weightedSum(const Combination& c, Eigen::Index b, Eigen::Index e) {
   constexpr int kChunk = 8;
-  const std::size_t terms = src.size();
+  const std::size_t terms = c.coeff.size();
+  const double* coeff = c.coeff.data();
+  const double* const* src = c.src.data();
+  const double* start = c.start;
+  double* o = c.out;
   Eigen::Index j = b;
   for (; j + kChunk <= e; j += kChunk) {
     double acc[kChunk];
     for (int q = 0; q < kChunk; ++q) acc[q] = start ? start[j + q] : 0.0;
     for (std::size_t t = 0; t < terms; ++t) {
-      const double c = coeff[t];
+      const double w = coeff[t];
       const double* x = src[t] + j;
-      for (int q = 0; q < kChunk; ++q) acc[q] += c * x[q];
+      for (int q = 0; q < kChunk; ++q) acc[q] += w * x[q];
     }
     for (int q = 0; q < kChunk; ++q) o[j + q] = acc[q];
   }
@@ -59,18 +83,17 @@ void weightedSum(double* o, const double* start, const std::vector<const double*
   }
 }
 
-std::vector<const double*> columns(const Eigen::MatrixXd& m) {
-  std::vector<const double*> c;
-  for (Eigen::Index i = 0; i < m.cols(); ++i) c.push_back(m.col(i).data());
-  return c;
-}
-
-// out[k][j] = Σ_i coeff(i, k) · in(j, i) for rows j in [b, e), summed in increasing i.
+// out[k] = Σ_i coeff(i, k) · in(:, i) over rows [0, rows), row-parallel.
 void combineColumns(const Eigen::MatrixXd& in, const Eigen::MatrixXd& coeff,
-                    const std::vector<double*>& out, Eigen::Index b, Eigen::Index e) {
-  const std::vector<const double*> src = columns(in);
+                    const std::vector<double*>& out, Eigen::Index rows, bool parallel) {
+  std::vector<Combination> combos;
   for (Eigen::Index k = 0; k < coeff.cols(); ++k)
-    weightedSum(out[static_cast<std::size_t>(k)], nullptr, src, coeff.col(k).data(), b, e);
+    combos.push_back(combination(out[static_cast<std::size_t>(k)], nullptr, in, coeff.col(k).data()));
+  auto run = [&](Eigen::Index b, Eigen::Index e) {
+    for (const Combination& c : combos) weightedSum(c, b, e);
+  };
+  if (parallel) forRows(rows, run);
+  else run(0, rows);
 }
 
 // Column 0: the weights α (the mean); columns 1..p: α I(i)ᵀ (the basis).
@@ -153,9 +176,11 @@ void RoukfFilter::sample(Eigen::MatrixXd& particles) const {
   const Eigen::MatrixXd S = C * sigma_.points;  // p × r: x(i) = x⁺ + L S(:, i)
   const int r = sigma_.count();
   if (particles.rows() != n_ || particles.cols() != r) particles.resize(n_, r);
-  const std::vector<const double*> basis = columns(L_);
+  std::vector<Combination> combos;
+  for (int i = 0; i < r; ++i)
+    combos.push_back(combination(particles.col(i).data(), x_.data(), L_, S.col(i).data()));
   forRows(n_, [&](Eigen::Index b, Eigen::Index e) {
-    for (int i = 0; i < r; ++i) weightedSum(particles.col(i).data(), x_.data(), basis, S.col(i).data(), b, e);
+    for (const Combination& c : combos) weightedSum(c, b, e);
   });
 }
 
@@ -163,7 +188,7 @@ void RoukfFilter::meanAndBasis(const Eigen::MatrixXd& particles) {
   const Eigen::MatrixXd coeff = meanAndBasisWeights(sigma_);
   std::vector<double*> out{x_.data()};
   for (int k = 0; k < p_; ++k) out.push_back(L_.col(k).data());
-  forRows(n_, [&](Eigen::Index b, Eigen::Index e) { combineColumns(particles, coeff, out, b, e); });
+  combineColumns(particles, coeff, out, n_, true);
 }
 
 void RoukfFilter::correct(const Eigen::MatrixXd& Z, double time) {
@@ -171,7 +196,7 @@ void RoukfFilter::correct(const Eigen::MatrixXd& Z, double time) {
   Eigen::MatrixXd zHL(m, p_ + 1);  // [z̄, HL]
   std::vector<double*> out;
   for (int k = 0; k <= p_; ++k) out.push_back(zHL.col(k).data());
-  combineColumns(Z, meanAndBasisWeights(sigma_), out, 0, m);
+  combineColumns(Z, meanAndBasisWeights(sigma_), out, m, false);
 
   const auto weight = model_->weight(time);
   if (!weight || weight->size() != static_cast<std::size_t>(m))
