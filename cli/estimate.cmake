@@ -1,0 +1,1 @@
+arteria_add_tool(estimate estimate_main.cpp arteria_fsi arteria_assimilation)
