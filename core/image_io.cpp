@@ -150,7 +150,7 @@ void checkWritable(const std::filesystem::path& target, const FramesToWrite& fra
         !(f->geometry.direction - g.direction).isZero(1e-9))
       throw InvalidInput(name, "series frames differ in size, components or geometry");
   }
-  if (frames.is_series && !(frames.frame_interval_s > 0) )
+  if (frames.is_series && !(frames.frame_interval_s > 0))
     throw InvalidInput(name, "frame times must increase");
 }
 

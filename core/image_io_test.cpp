@@ -260,7 +260,13 @@ TEST_F(ImageIoTest, NibabelReadsWhatWeWriteWithTheSameAffineAndData) {
     writeImage(dir_ / c.file, image, options);
     files.push_back(dir_ / c.file);
   }
+  ImageWriteOptions aligned;
+  aligned.nifti_xform_code = 2;
+  writeImage(dir_ / "aligned.nii", image, aligned);
+  files.push_back(dir_ / "aligned.nii");
   const auto inspected = inspect(files);
+  EXPECT_EQ(inspected.back()["sform_code"], 2);
+  EXPECT_EQ(inspected.back()["qform_code"], 2);
   for (std::size_t n = 0; n < cases.size(); ++n) {
     const Case& c = cases[n];
     SCOPED_TRACE(c.file);
@@ -285,6 +291,31 @@ TEST_F(ImageIoTest, NibabelReadsWhatWeWriteWithTheSameAffineAndData) {
     // And we read it back to the same geometry.
     const ImageF back = readImage(dir_ / c.file);
     EXPECT_TRUE(back.geometry.sameGrid(image.geometry, 1e-4));
+  }
+}
+
+TEST_F(ImageIoTest, LargeGzipFilesAreConcatenatedMembersEveryReaderAccepts) {
+  const ImageF image = obliqueImage(1, {160, 160, 64});  // 6.5 MB: two 4 MiB gzip members
+  writeImage(dir_ / "large.nii.gz", image);
+  const std::string bytes = slurp(dir_ / "large.nii.gz");
+  const std::string member_header("\x1f\x8b\x08\0\0\0\0\0", 8);
+  std::size_t members = 0;
+  for (std::size_t p = bytes.find(member_header); p != std::string::npos; p = bytes.find(member_header, p + 1))
+    ++members;
+  EXPECT_EQ(members, 2u);
+  EXPECT_EQ(inspect(dir_ / "large.nii.gz")["shape"], nlohmann::json({160, 160, 64}));
+  expectValues(image.data, readF64(dir_ / "large.nii.gz.f64"), "nibabel");
+  EXPECT_EQ(readImage(dir_ / "large.nii.gz").data, image.data);
+  const std::string gunzip = run("gzip -dc " + (dir_ / "large.nii.gz").string() + " | wc -c");
+  EXPECT_EQ(std::stoul(gunzip), 352u + image.data.size() * 4);
+  if (fs::exists("/usr/bin/plastimatch")) {  // ITK (through nifti_clib's znz) reads all members
+    const std::string stats = run("/usr/bin/plastimatch stats " + (dir_ / "large.nii.gz").string());
+    const auto at = stats.find("NUMVOX ");
+    ASSERT_NE(at, std::string::npos) << stats;
+    EXPECT_EQ(std::stoul(stats.substr(at + 7)), image.data.size());
+    const auto max_at = stats.find("MAX ");
+    ASSERT_NE(max_at, std::string::npos);
+    EXPECT_NEAR(std::stod(stats.substr(max_at + 4)), *std::max_element(image.data.begin(), image.data.end()), 1e-2);
   }
 }
 
@@ -362,6 +393,7 @@ TEST_F(ImageIoTest, OutputIsDeterministic) {
   writeImage(dir_ / "a.nii.gz", image);
   writeImage(dir_ / "b.nii.gz", image);
   EXPECT_EQ(slurp(dir_ / "a.nii.gz"), slurp(dir_ / "b.nii.gz"));
+  EXPECT_EQ(slurp(dir_ / "a.nii.gz").substr(4, 4), std::string(4, '\0'));  // gzip MTIME unset
   writeImage(dir_ / "a.mha", image);
   writeImage(dir_ / "b.mha", image);
   EXPECT_EQ(slurp(dir_ / "a.mha"), slurp(dir_ / "b.mha"));
@@ -540,7 +572,7 @@ TEST_F(ImageIoTest, BrokenNiftiFilesGiveIoErrorsNamingTheFile) {
   expectIoError(variant("truncated.nii", good.substr(0, good.size() - 10)), "truncated data");
   expectIoError(variant("truncated.nii.gz", gzipBytes(good.substr(0, good.size() - 100))), "truncated");
   std::string cut = gzipBytes(good);
-  expectIoError(variant("cut_stream.nii.gz", cut.substr(0, cut.size() / 2)), "");
+  expectIoError(variant("cut_stream.nii.gz", cut.substr(0, cut.size() / 2)), "truncated");
   expectIoError(variant("complex.nii", patched(70, &complex64, 2)), "unsupported voxel type");
   expectIoError(variant("rgb.nii", patched(70, &rgb24, 2)), "unsupported voxel type");
   expectIoError(variant("zero_dim.nii", patched(42, &zero, 2)), "dim[1]");

@@ -296,6 +296,7 @@ LoadedImage readMetaImage(const std::filesystem::path& path, Expect expect) {
   if ((g.direction.transpose() * g.direction - Mat3::Identity()).cwiseAbs().maxCoeff() > 1e-4)
     throw IoError(path, "TransformMatrix is not orthonormal");
   const int frames = n == 4 ? static_cast<int>(dims[3]) : 1;
+  if (frames > 100000) throw IoError(path, "implausible number of frames (DimSize[3] > 100000)");
   info.spatial_dimension = g.dimension;
   info.frames = frames;
   info.components = channels;

@@ -3,6 +3,7 @@
 // no hostile header makes nifti_clib or us allocate or read past the data), and read and
 // write the voxels ourselves with zlib so that truncation and write errors are detected.
 #include <nifti/nifti2_io.h>
+#include <tbb/parallel_for.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -288,7 +289,7 @@ void readExactly(gzFile f, unsigned char* out, std::uint64_t bytes, const std::f
     if (n < 0) {
       int errnum = 0;
       const char* msg = gzerror(f, &errnum);
-      throw IoError(path, std::string("corrupt compressed data: ") + (msg ? msg : "zlib error"));
+      throw IoError(path, std::string("truncated or corrupt gzip data: ") + (msg ? msg : "zlib error"));
     }
     if (n == 0)
       throw IoError(path, "truncated data: the header promises " + std::to_string(expected_total) +
@@ -349,6 +350,7 @@ LoadedImage readNifti(const std::filesystem::path& path, Expect expect) {
   const int frames = static_cast<int>(extent[4]);
   const int components = static_cast<int>(extent[5]);
   if (components > 4096) throw IoError(path, "implausible number of vector components (dim[5])");
+  if (frames > 100000) throw IoError(path, "implausible number of frames (dim[4] > 100000)");
   info.spatial_dimension = (extent[3] == 1 && nim.dim[0] != 3) ? 2 : 3;
   info.frames = frames;
   info.components = components;
@@ -490,47 +492,78 @@ void fillHeader(Header& h, const FramesToWrite& frames, const ImageWriteOptions&
   std::snprintf(h.descrip, sizeof h.descrip, "arteria");
 }
 
-// Plain or gzip output with checked writes.
+// Compresses `size` bytes into one complete gzip member (zlib writes no time stamp).
+std::vector<unsigned char> gzipMember(const unsigned char* data, std::size_t size, int level,
+                                      const std::filesystem::path& target) {
+  z_stream z{};
+  if (deflateInit2(&z, level, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) != Z_OK)
+    throw IoError(target, "zlib initialisation failed");
+  std::vector<unsigned char> out(deflateBound(&z, static_cast<uLong>(size)) + 32);
+  z.next_in = const_cast<unsigned char*>(data);
+  z.avail_in = static_cast<uInt>(size);
+  z.next_out = out.data();
+  z.avail_out = static_cast<uInt>(out.size());
+  const int rc = deflate(&z, Z_FINISH);
+  out.resize(z.total_out);
+  deflateEnd(&z);
+  if (rc != Z_STREAM_END) throw IoError(target, "zlib compression failed");
+  return out;
+}
+
+// Plain or gzip output with checked writes. Gzip output is a sequence of gzip members of
+// kMemberBytes uncompressed bytes each, compressed in parallel: gzip readers (zlib's gzread
+// as in nifti_clib and ITK, Python's gzip in nibabel, gunzip) concatenate members, and the
+// bytes do not depend on the number of threads because the member boundaries are fixed.
 class Sink {
  public:
+  static constexpr std::size_t kMemberBytes = std::size_t{4} << 20;
+  static constexpr std::size_t kBatchMembers = 16;
+
   Sink(const std::filesystem::path& tmp, const std::filesystem::path& target, bool gz, int level)
-      : target_(target) {
-    if (gz) {
-      const std::string mode = "wb" + std::to_string(level);
-      gz_ = gzopen(tmp.c_str(), mode.c_str());
-      if (!gz_) throw IoError(target, "cannot open for writing");
-      gzbuffer(gz_, 1 << 20);
-    } else {
-      file_ = std::fopen(tmp.c_str(), "wb");
-      if (!file_) throw IoError(target, std::string("cannot open for writing: ") + std::strerror(errno));
-    }
+      : target_(target), gz_(gz), level_(level) {
+    file_ = std::fopen(tmp.c_str(), "wb");
+    if (!file_) throw IoError(target, std::string("cannot open for writing: ") + std::strerror(errno));
   }
   ~Sink() {
-    if (gz_) gzclose(gz_);
     if (file_) std::fclose(file_);
   }
   void write(const void* data, std::size_t bytes) {
     const auto* p = static_cast<const unsigned char*>(data);
-    while (bytes > 0) {
-      const std::size_t chunk = std::min<std::size_t>(bytes, 1u << 30);
-      const bool ok = gz_ ? gzwrite(gz_, p, static_cast<unsigned>(chunk)) == static_cast<int>(chunk)
-                          : std::fwrite(p, 1, chunk, file_) == chunk;
-      if (!ok) throw IoError(target_, "write failed (disk full?)");
-      p += chunk;
-      bytes -= chunk;
-    }
+    if (!gz_) return put(p, bytes);
+    pending_.insert(pending_.end(), p, p + bytes);
+    if (pending_.size() >= kMemberBytes * kBatchMembers) compressPending(false);
   }
   void close() {
-    const bool ok = gz_ ? gzclose(gz_) == Z_OK : std::fclose(file_) == 0;
-    gz_ = nullptr;
+    if (gz_) compressPending(true);
+    const bool ok = std::fclose(file_) == 0;
     file_ = nullptr;
     if (!ok) throw IoError(target_, "write failed while closing (disk full?)");
   }
 
  private:
+  void put(const unsigned char* p, std::size_t bytes) {
+    if (std::fwrite(p, 1, bytes, file_) != bytes) throw IoError(target_, "write failed (disk full?)");
+  }
+  // Compresses the whole members in pending_ (and, at the end, the partial last one).
+  void compressPending(bool final) {
+    const std::size_t members = final ? (pending_.size() + kMemberBytes - 1) / kMemberBytes
+                                      : pending_.size() / kMemberBytes;
+    std::vector<std::vector<unsigned char>> packed(std::max<std::size_t>(members, final ? 1 : 0));
+    tbb::parallel_for(std::size_t{0}, packed.size(), [&](std::size_t m) {
+      const std::size_t begin = m * kMemberBytes;
+      const std::size_t size = std::min(kMemberBytes, pending_.size() - std::min(begin, pending_.size()));
+      packed[m] = gzipMember(pending_.data() + begin, size, level_, target_);
+    });
+    for (const auto& member : packed) put(member.data(), member.size());
+    pending_.erase(pending_.begin(),
+                   pending_.begin() + static_cast<std::ptrdiff_t>(std::min(pending_.size(), members * kMemberBytes)));
+  }
+
   std::filesystem::path target_;
-  gzFile gz_ = nullptr;
+  bool gz_;
+  int level_;
   std::FILE* file_ = nullptr;
+  std::vector<unsigned char> pending_;
 };
 
 }  // namespace
