@@ -54,10 +54,7 @@ int main(int argc, char** argv) {
   return cli::runTool(app, argc, argv, [&] {
     PhantomOptions options = presetOptions(preset);
     if (!config_path.empty()) applyJson(readConfig(config_path), options);
-    if (const std::string why = validate(options); !why.empty()) {
-      const auto colon = why.find(':');
-      throw InvalidOption(why.substr(0, colon), why.substr(colon + 2));
-    }
+    throwIfInvalid(validate(options));
     const TubeModel model(options.model);
 
     cli::ToolRun run("phantom", common);

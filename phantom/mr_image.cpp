@@ -187,10 +187,7 @@ double tissueSignal(const TubeModel& m, const MrImageOptions& o, const Vec3& p, 
 
 ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_t seed,
                        const ProgressCallback& progress) {
-  if (const std::string why = validate(o, m); !why.empty()) {
-    const auto colon = why.find(':');
-    throw InvalidOption(why.substr(0, colon), why.substr(colon + 2));
-  }
+  throwIfInvalid(validate(o, m));
   const ImageGeometry g = imageGeometry(m, o);
   const BiasField bias = biasField(g, o);
   const double sigma = noiseSigma(o);

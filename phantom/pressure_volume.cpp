@@ -37,10 +37,7 @@ double pvTubeVolume_mL(const TubeModel& m, const PvTestOptions& o, double p) {
 
 std::vector<PvSample> simulatePvTest(const TubeModel& m, const PvTestOptions& o,
                                      std::uint64_t seed) {
-  if (const std::string why = validate(o); !why.empty()) {
-    const auto colon = why.find(':');
-    throw InvalidOption(why.substr(0, colon), why.substr(colon + 2));
-  }
+  throwIfInvalid(validate(o));
   Random rng(seed, 2, 0);
   std::vector<PvSample> out;
   for (int i = 0; i < o.samples; ++i) {

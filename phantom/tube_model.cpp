@@ -18,6 +18,13 @@ std::string problem(const std::string& key, const std::string& what) { return ke
 
 }  // namespace
 
+void throwIfInvalid(const std::string& why) {
+  if (why.empty()) return;
+  const auto colon = why.find(':');
+  if (colon == std::string::npos) throw InvalidOption("phantom", why);
+  throw InvalidOption(why.substr(0, colon), why.substr(colon + 2));
+}
+
 double smoothStep(double x) {
   if (x <= -0.5) return 0.0;
   if (x >= 0.5) return 1.0;
@@ -110,10 +117,7 @@ std::string validate(const TubeModelOptions& o) {
 }
 
 TubeModel::TubeModel(const TubeModelOptions& options) : options_(options) {
-  if (const std::string why = validate(options_); !why.empty()) {
-    const auto colon = why.find(':');
-    throw InvalidOption(why.substr(0, colon), why.substr(colon + 2));
-  }
+  throwIfInvalid(validate(options_));
   const auto& r = options_.regions;
   const double L = options_.tube.length_mm;
   const double w = r.transition_mm;

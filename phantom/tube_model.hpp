@@ -147,6 +147,10 @@ class TubeModel {
   double strap_start_mm_ = 0;
 };
 
+// Throws InvalidOption(key, problem) for a validate() message "key: problem"; no-op if
+// `why` is empty.
+void throwIfInvalid(const std::string& why);
+
 // Smooth partition weight: 0 below -1/2, 1 above +1/2, C1 cubic in between.
 double smoothStep(double x);
 

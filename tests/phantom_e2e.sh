@@ -62,6 +62,7 @@ determinism)
 seed)
   "$phantom" --out s --preset seed --quiet || bad "seed preset failed"
   "$python" "$oracle" truth s || fail=1
+  "$python" "$oracle" image s || fail=1
   "$python" -c "
 import nibabel as nib, json, sys
 i = nib.load('s/cine.nii.gz'); z = i.header.get_zooms()

@@ -206,7 +206,7 @@ def check_image(d):
     P = grid_points(truth)
     rxy = np.hypot(P[..., 0], P[..., 1])
     rb = o["image"]["bath_radius_mm"]
-    half_diag = 0.5 * np.linalg.norm([sp[0], sp[1], thickness])
+    half_diag = 0.5 * np.hypot(sp[0], sp[1])  # slices are perpendicular to the straight axis
     air = rxy > rb + 2 * half_diag
     m = data[air]
     sigma = math.sqrt(np.mean(m ** 2) / 2)
