@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -303,6 +304,11 @@ TEST_F(ImageIoTest, LargeGzipFilesAreConcatenatedMembersEveryReaderAccepts) {
   for (std::size_t p = bytes.find(member_header); p != std::string::npos; p = bytes.find(member_header, p + 1))
     ++members;
   EXPECT_EQ(members, 2u);
+  {  // the same bytes with one thread
+    tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
+    writeImage(dir_ / "large_1thread.nii.gz", image);
+  }
+  EXPECT_EQ(slurp(dir_ / "large_1thread.nii.gz"), bytes);
   EXPECT_EQ(inspect(dir_ / "large.nii.gz")["shape"], nlohmann::json({160, 160, 64}));
   expectValues(image.data, readF64(dir_ / "large.nii.gz.f64"), "nibabel");
   EXPECT_EQ(readImage(dir_ / "large.nii.gz").data, image.data);
