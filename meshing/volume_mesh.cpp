@@ -182,6 +182,8 @@ TetMesh domainMesh(const VesselMesh& m, const std::vector<std::array<int, 4>>& c
 
 }  // namespace
 
+constexpr int kMshWallTag = 100000;
+
 const char* boundaryName(int tag) {
   switch (tag) {
     case kInlet: return "inlet";
@@ -266,13 +268,14 @@ TriangleMesh VesselMesh::boundaryMesh() const {
 }
 
 VesselMesh meshVessel(const PreparedSurface& prepared, const VolumeMeshOptions& options,
-                      VolumeMeshSummary* summary, const ProgressCallback& progress) {
+                      VolumeMeshSummary* summary, const ProgressCallback& progress,
+                      const std::string& subject) {
   options.validate();
   const auto start_time = std::chrono::steady_clock::now();
   const TriangleMesh& surface = prepared.surface;
   const double h = options.wall_thickness_mm;
   if (const auto limit = extrusionLimit(surface); h >= limit.radius_mm)
-    throw InvalidInput("surface", fmt::format("a wall of {:.3f} mm is thicker than the local radius "
+    throw InvalidInput(subject, fmt::format("a wall of {:.3f} mm is thicker than the local radius "
                                               "of curvature ({:.3f} mm) at {}: the extruded normals "
                                               "would cross",
                                               h, limit.radius_mm, at(surface.points[limit.vertex])));
@@ -344,7 +347,7 @@ VesselMesh meshVessel(const PreparedSurface& prepared, const VolumeMeshOptions& 
       shell.push_back(cap);
     }
     if (caps.size() != 2)
-      throw InvalidInput("surface", fmt::format("expected 2 open ends to cap, gmsh found {}", caps.size()));
+      throw InvalidInput(subject, fmt::format("expected 2 open ends to cap, gmsh found {}", caps.size()));
     const int fluid_volume = gmsh::model::geo::addVolume({gmsh::model::geo::addSurfaceLoop(shell)});
     gmsh::model::geo::synchronize();
 
@@ -504,7 +507,7 @@ VesselMesh meshVessel(const PreparedSurface& prepared, const VolumeMeshOptions& 
         where = mesh.points[c[0]];
         break;
       }
-    throw InvalidInput("surface", fmt::format("the wall extrusion inverts {} elements, the first near {}: "
+    throw InvalidInput(subject, fmt::format("the wall extrusion inverts {} elements, the first near {}: "
                                               "the wall is too thick for the surface curvature there",
                                               s.wall.negative_jacobians, at(where)));
   }
@@ -571,12 +574,14 @@ void writeMsh(const std::filesystem::path& path, const VesselMesh& mesh) {
       for (int k = 1; k <= mesh.regions; ++k) wall_entities.push_back(1 + k);
       gmsh::model::addPhysicalGroup(3, {1}, 1);
       gmsh::model::setPhysicalName(3, 1, "fluid");
-      gmsh::model::addPhysicalGroup(3, wall_entities, 2);
-      gmsh::model::setPhysicalName(3, 2, "wall");
+      // Regions before "wall" with a smaller tag: readers that keep one physical tag per
+      // element (meshio) then see the region.
       for (int k = 1; k <= mesh.regions; ++k) {
         gmsh::model::addPhysicalGroup(3, {1 + k}, 100 + k);
         gmsh::model::setPhysicalName(3, 100 + k, "wall_region_" + std::to_string(k));
       }
+      gmsh::model::addPhysicalGroup(3, wall_entities, kMshWallTag);
+      gmsh::model::setPhysicalName(3, kMshWallTag, "wall");
       for (int tag = kInlet; tag <= kOutletRing; ++tag) {
         std::vector<std::size_t> etags, enodes;
         for (std::size_t f = 0; f < mesh.boundary.size(); ++f)

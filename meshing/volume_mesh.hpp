@@ -99,10 +99,11 @@ struct VolumeMeshSummary {
 // surface curvature allows (naming the place) or the extrusion inverts elements,
 // InvalidOption for bad options.
 VesselMesh meshVessel(const PreparedSurface& surface, const VolumeMeshOptions& options,
-                      VolumeMeshSummary* summary = nullptr, const ProgressCallback& progress = {});
+                      VolumeMeshSummary* summary = nullptr, const ProgressCallback& progress = {},
+                      const std::string& subject = "surface");
 
 // MSH 4.1 (ASCII) written by gmsh: volumes "fluid", "wall_region_<k>" (physical tags 1 and
-// 100 + k) and "wall" (2, all regions), surfaces named as boundaryName() with the
+// 100 + k) and "wall" (100000, all regions), surfaces named as boundaryName() with the
 // BoundaryTag as physical tag. Atomic.
 void writeMsh(const std::filesystem::path& path, const VesselMesh& mesh);
 
