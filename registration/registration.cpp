@@ -693,6 +693,18 @@ void requireMask(const LabelImage* mask, const ImageF& image, const std::string&
 
 }  // namespace
 
+void validateRegistrationInputs(const ImageF& reference, const ImageF& floating,
+                                const RegistrationMasks& masks) {
+  requireUsable(reference, "reference image");
+  requireUsable(floating, "floating image");
+  if (reference.geometry.dimension != floating.geometry.dimension)
+    throw InvalidInput("floating image", "is " + std::to_string(floating.geometry.dimension) +
+                                             "D but the reference is " +
+                                             std::to_string(reference.geometry.dimension) + "D");
+  requireMask(masks.reference, reference, "reference mask");
+  requireMask(masks.floating, floating, "floating mask");
+}
+
 std::string RegistrationOptions::validate() const {
   if (!(lambda > 0) || !std::isfinite(lambda)) return "lambda must be a positive number";
   if (!std::isfinite(grid_start) || grid_start == 0) return "grid_start must be non-zero (mm, or negative voxels)";
@@ -732,14 +744,9 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
   const auto start = Clock::now();
   if (const std::string msg = options.validate(); !msg.empty())
     throw InvalidOption("registration", msg);
-  requireUsable(reference, "reference image");
+  validateRegistrationInputs(reference, floating, masks);
+
   requireUsable(floating, "floating image");
-  if (reference.geometry.dimension != floating.geometry.dimension)
-    throw InvalidInput("floating image", "is " + std::to_string(floating.geometry.dimension) +
-                                             "D but the reference is " +
-                                             std::to_string(reference.geometry.dimension) + "D");
-  requireMask(masks.reference, reference, "reference mask");
-  requireMask(masks.floating, floating, "floating mask");
 
   const std::vector<Level> levels = planLevels(reference.geometry, options);
   const int dims = reference.geometry.dimension;

@@ -104,6 +104,11 @@ struct RegistrationResult {
   RegistrationSummary summary;
 };
 
+// The input checks registerImages makes, without registering: lets a tool refuse bad
+// input before it writes anything. Throws InvalidInput naming the image or mask.
+void validateRegistrationInputs(const ImageF& reference, const ImageF& floating,
+                                const RegistrationMasks& masks = {});
+
 // Registers `floating` (F) to `reference` (R): finds T with F(T(x)) ≈ R(x) + s(x).
 // Both images scalar, same dimension (2 or 3), any geometry each. `initial`, if given, is
 // a starting transform (e.g. a neighbouring frame's result); the levels then solve for a
