@@ -103,6 +103,25 @@ TEST(MeshVessel, RegionsHaveEqualLengthAlongTheAxis) {
   }
 }
 
+TEST(MeshVessel, RegionsFromUserBounds) {
+  const auto surface = prepareVesselSurface(makeVessel(4, 12, 64, 24), {});
+  VolumeMeshOptions o;
+  o.region_bounds_mm = {3.0, 9.0};
+  o.layers = 1;
+  VolumeMeshSummary s;
+  const VesselMesh m = meshVessel(surface, o, &s);
+  ASSERT_EQ(m.regions, 3);
+  EXPECT_EQ(m.region_bounds_mm, (std::vector<double>{surface.inlet_arc_length_mm, 3.0, 9.0,
+                                                     surface.outlet_arc_length_mm}));
+  const double total = s.wall.volume_mm3;
+  EXPECT_NEAR(s.region_volume_mm3[0], total * 3 / 12, 0.03 * total * 3 / 12);
+  EXPECT_NEAR(s.region_volume_mm3[1], total * 6 / 12, 0.03 * total * 6 / 12);
+  EXPECT_NEAR(s.region_volume_mm3[2], total * 3 / 12, 0.03 * total * 3 / 12);
+  EXPECT_EQ(s.wall.tetrahedra, 3u * surface.surface.cells.size());
+  o.region_bounds_mm = {3.0, 20.0};
+  EXPECT_THROW(meshVessel(surface, o), InvalidOption);
+}
+
 TEST(MeshVessel, BoundaryFacesAreTaggedAndClosed) {
   const auto& m = cylinder();
   std::map<int, double> area;

@@ -30,6 +30,7 @@ cylinder)
 phantom)
   "$phantom" --out "$work/ph" --quiet || fail "arteria-phantom exit $?"
   "$mesh" --surface "$work/ph/truth_surfaces.h5" --frame 2 --out "$work/out" --regions 5 --quiet \
+    --size-min 1.5 --size-max 3 \
     || fail "arteria-mesh on the phantom surface exit $?"
   "$py" "$src/tests/oracles/mesh_volume_check.py" "$work/out" --generic \
     --surface-h5 "$work/ph/truth_surfaces.h5" --frame 2 || fail "oracle"
