@@ -7,6 +7,8 @@
 //
 // Prints E at --at; with --out also writes pv_modulus.csv, pv_fit.png (samples and fit, as
 // the seed's Figure 2), pv_modulus.png, config.json, summary.json, log.txt.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
@@ -63,6 +65,11 @@ int main(int argc, char** argv) {
     const PvEstimate e = estimatePvModulus(samples, o);
     std::printf("E(%.2f mmHg) = %.6g MPa (%.5g kPa); %zu samples, order-%d fit, residual rms %.4g mL\n",
                 o.at_mmHg, e.E_at_MPa, e.E_at_MPa * 1e3, samples.size(), o.order, e.residual_rms_mL);
+    std::printf("  p [mmHg]   V fit [mL]   dV/dp [mL/mmHg]   E [MPa]\n");
+    for (const auto& r : e.table)
+      if (std::abs(std::remainder(r.pressure_mmHg, 10.0)) < 1e-6)
+        std::printf("  %8.1f   %10.4f   %15.6f   %7.4f\n", r.pressure_mmHg, r.volume_mL,
+                    r.dVdp_mL_per_mmHg, r.E_MPa);
     if (common.out.empty()) return;
 
     cli::ToolRun run("pvtest", common);
@@ -90,7 +97,11 @@ int main(int argc, char** argv) {
     }
     PlotSeries fit{"order-" + std::to_string(o.order) + " fit", {}, {}, {200, 30, 30}};
     PlotSeries modulus{"E(p)", {}, {}, {30, 90, 200}};
-    const double p0 = e.table.front().pressure_mmHg, p1 = e.table.back().pressure_mmHg;
+    double p0 = samples[0].pressure_mmHg, p1 = p0;
+    for (const auto& s : samples) {
+      p0 = std::min(p0, s.pressure_mmHg);
+      p1 = std::max(p1, s.pressure_mmHg);
+    }
     for (int i = 0; i <= 200; ++i) {
       const double p = p0 + (p1 - p0) * i / 200;
       fit.x.push_back(p);

@@ -168,8 +168,10 @@ PvEstimate estimatePvModulus(const std::vector<PvSample>& samples, const PvEstim
     throw InvalidInput("pressure-volume data", "the fitted volume does not increase with pressure at " +
                                                    fmt::format("{:.4g}", o.at_mmHg) + " mmHg");
   e.E_at_MPa = at.E_MPa;
-  const int steps = static_cast<int>(std::floor((p_hi - p_lo) / o.table_step_mmHg + 1e-9));
-  for (int i = 0; i <= steps; ++i) e.table.push_back(row(p_lo + i * o.table_step_mmHg));
+  // Rows on multiples of the step, so tables of different data line up.
+  const long first = static_cast<long>(std::ceil(p_lo / o.table_step_mmHg - 1e-9));
+  const long last = static_cast<long>(std::floor(p_hi / o.table_step_mmHg + 1e-9));
+  for (long i = first; i <= last; ++i) e.table.push_back(row(i * o.table_step_mmHg));
   return e;
 }
 

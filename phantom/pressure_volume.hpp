@@ -63,7 +63,7 @@ struct PvEstimate {
   double centre_mmHg = 0, scale_mmHg = 1;
   double residual_rms_mL = 0;
   double E_at_MPa = 0;               // E at options.at_mmHg
-  std::vector<PvEstimateRow> table;  // E(p) over the sampled pressure range
+  std::vector<PvEstimateRow> table;  // E(p) at multiples of table_step within the samples
 
   double volume_mL(double p_mmHg) const;
   double dVdp_mL_per_mmHg(double p_mmHg) const;
