@@ -4,6 +4,8 @@
 #include "core/atomic_file.hpp"
 #include "core/error.hpp"
 
+#include "assimilation/test_support.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -13,20 +15,9 @@
 namespace arteria::assimilation {
 namespace {
 
+using test_support::sameBits;
+
 namespace fs = std::filesystem;
-
-bool sameBits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         std::memcmp(a.data(), b.data(), sizeof(double) * a.size()) == 0;
-}
-
-ModelFactory stiffnessBar(int steps) {
-  ClampedBarOptions o;
-  o.estimated = ClampedBarParameter::Stiffness;
-  o.data = std::make_shared<std::vector<Eigen::VectorXd>>(simulateClampedBarData(o, steps));
-  o.theta_stiffness = Eigen::Vector2d(0, 0);
-  return [o] { return std::make_unique<ClampedBar>(o); };
-}
 
 fs::path scratch(const std::string& name) {
   const fs::path dir = fs::temp_directory_path() / "arteria_assimilation_tests";
@@ -36,7 +27,7 @@ fs::path scratch(const std::string& name) {
 
 TEST(Checkpoint, RestartedRunEndsBitIdenticalToUninterruptedOne) {
   const int steps = 120, stop = 53;
-  const ModelFactory factory = stiffnessBar(steps);
+  const ModelFactory factory = clampedBarTwinExperiment(ClampedBarParameter::Stiffness, steps);
   RoukfOptions options;
   options.sigma_points = SigmaPointType::Simplex;
 
@@ -74,7 +65,7 @@ TEST(Checkpoint, RestartedRunEndsBitIdenticalToUninterruptedOne) {
 }
 
 TEST(Checkpoint, RefusesAnotherModelOrAMissingFile) {
-  const ModelFactory bar = stiffnessBar(10);
+  const ModelFactory bar = clampedBarTwinExperiment(ClampedBarParameter::Stiffness, 10);
   SerialEnsemble e(bar);
   RoukfFilter filter(bar, e);
   filter.step(0.01);

@@ -229,4 +229,17 @@ std::vector<Eigen::VectorXd> simulateClampedBarData(const ClampedBarOptions& tru
   return data;
 }
 
+ModelFactory clampedBarTwinExperiment(ClampedBarParameter estimated, int steps,
+                                      ClampedBarSolver solver) {
+  ClampedBarOptions o;
+  o.estimated = estimated;
+  o.solver = solver;
+  o.data = std::make_shared<std::vector<Eigen::VectorXd>>(simulateClampedBarData(o, steps));
+  if (estimated == ClampedBarParameter::Force)
+    o.theta_force = Eigen::Vector2d(1, 1);
+  else
+    o.theta_stiffness = Eigen::Vector2d(0, 0);
+  return [o] { return std::make_unique<ClampedBar>(o); };
+}
+
 }  // namespace arteria::assimilation

@@ -88,4 +88,10 @@ class ClampedBar final : public Model {
 // displacements: result[k] at t = k Δt, result[0] empty (no analysis at the start).
 std::vector<Eigen::VectorXd> simulateClampedBarData(const ClampedBarOptions& truth, int steps);
 
+// Verdandi's twin experiment: data from a truth run with the default θ (force (1.5, 1.7),
+// stiffness (1, 1)) for `steps` steps, and a factory of bars that start from the estimated θ
+// at (1, 1) (force) or (0, 0) (stiffness), with `solver` for both runs.
+ModelFactory clampedBarTwinExperiment(ClampedBarParameter estimated, int steps,
+                                      ClampedBarSolver solver = ClampedBarSolver::Direct);
+
 }  // namespace arteria::assimilation

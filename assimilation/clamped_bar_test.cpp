@@ -39,21 +39,13 @@ Trajectory readReference(const std::string& name) {
 }
 
 // Runs Verdandi's set-up: truth run, then the ROUKF from the start value with U0 = Id.
-Trajectory estimate(ClampedBarParameter parameter, Eigen::Vector2d truth, Eigen::Vector2d start,
-                    int steps, ClampedBarSolver solver) {
-  ClampedBarOptions o;
-  o.estimated = parameter;
-  o.solver = solver;
-  (parameter == ClampedBarParameter::Force ? o.theta_force : o.theta_stiffness) = truth;
-  auto data = std::make_shared<std::vector<Eigen::VectorXd>>(simulateClampedBarData(o, steps));
-  o.data = data;
-  (parameter == ClampedBarParameter::Force ? o.theta_force : o.theta_stiffness) = start;
-  ModelFactory factory = [o] { return std::make_unique<ClampedBar>(o); };
+Trajectory estimate(ClampedBarParameter parameter, int steps, ClampedBarSolver solver) {
+  const ModelFactory factory = clampedBarTwinExperiment(parameter, steps, solver);
   SerialEnsemble ensemble(factory);
   RoukfFilter filter(factory, ensemble);
   Trajectory t;
   for (int k = 1; k <= steps; ++k) {
-    filter.step(k * o.time_step);
+    filter.step(k * 0.01);
     t.time.push_back(filter.time());
     t.theta.emplace_back(filter.theta()[0], filter.theta()[1]);
   }
@@ -70,19 +62,18 @@ Eigen::Vector2d maxDifference(const Trajectory& a, const Trajectory& b) {
   return worst;
 }
 
+// Truth θ_f = (1.5, 1.7) from start (1, 1); truth θ_s = (1, 1) from start (0, 0).
 struct Case {
   const char* file;
   ClampedBarParameter parameter;
-  Eigen::Vector2d truth, start;
 };
-const Case kForce{"clamped_bar_roukf_theta_force.csv", ClampedBarParameter::Force, {1.5, 1.7}, {1, 1}};
-const Case kStiffness{"clamped_bar_roukf_theta_stiffness.csv", ClampedBarParameter::Stiffness,
-                      {1, 1}, {0, 0}};
+const Case kForce{"clamped_bar_roukf_theta_force.csv", ClampedBarParameter::Force};
+const Case kStiffness{"clamped_bar_roukf_theta_stiffness.csv", ClampedBarParameter::Stiffness};
 
 Eigen::Vector2d compare(const Case& c, ClampedBarSolver solver) {
   const Trajectory ref = readReference(c.file);
   EXPECT_EQ(ref.time.size(), 999u);
-  const Trajectory ours = estimate(c.parameter, c.truth, c.start, 999, solver);
+  const Trajectory ours = estimate(c.parameter, 999, solver);
   const Eigen::Vector2d diff = maxDifference(ours, ref);
   std::printf("%s, %s solve: max |Δθ| = (%.3g, %.3g), final θ = (%.6f, %.6f), Verdandi (%g, %g)\n",
               c.file, solver == ClampedBarSolver::Direct ? "direct" : "GMRES(5) 1e-6", diff[0],

@@ -53,17 +53,6 @@ class FailingModel final : public Model {
   std::unique_ptr<Model> inner_;
 };
 
-ModelFactory barFactory(ClampedBarParameter parameter, int steps) {
-  ClampedBarOptions o;
-  o.estimated = parameter;
-  o.data = std::make_shared<std::vector<Eigen::VectorXd>>(simulateClampedBarData(o, steps));
-  if (parameter == ClampedBarParameter::Force)
-    o.theta_force = Eigen::Vector2d(1, 1);
-  else
-    o.theta_stiffness = Eigen::Vector2d(0, 0);
-  return [o] { return std::make_unique<ClampedBar>(o); };
-}
-
 struct Case {
   ClampedBarParameter parameter;
   SigmaPointType points;
@@ -110,7 +99,7 @@ int main(int argc, char** argv) {
         MPI_Comm_rank(MPI_COMM_WORLD, &rank);
         std::FILE* out = rank == 0 ? std::fopen(path.c_str(), "w") : nullptr;
         for (const Case& c : kCases) {
-          const ModelFactory bar = barFactory(c.parameter, kSteps);
+          const ModelFactory bar = clampedBarTwinExperiment(c.parameter, kSteps);
           const ModelFactory factory =
               rank != fail_rank ? bar : ModelFactory([bar]() -> std::unique_ptr<Model> {
                 return std::make_unique<FailingModel>(bar());
@@ -144,7 +133,7 @@ int main(int argc, char** argv) {
       return 1;
     }
     for (const Case& c : kCases) {
-      const ModelFactory factory = barFactory(c.parameter, kSteps);
+      const ModelFactory factory = clampedBarTwinExperiment(c.parameter, kSteps);
       auto ensemble = makeEnsemble(engine, factory, 2);
       runCase(c, *ensemble, factory, out);
     }

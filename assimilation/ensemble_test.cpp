@@ -4,6 +4,8 @@
 #include "assimilation/roukf.hpp"
 #include "core/error.hpp"
 
+#include "assimilation/test_support.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -11,18 +13,7 @@
 namespace arteria::assimilation {
 namespace {
 
-bool sameBits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         std::memcmp(a.data(), b.data(), sizeof(double) * a.size()) == 0;
-}
-
-ModelFactory stiffnessBar(int steps) {
-  ClampedBarOptions o;
-  o.estimated = ClampedBarParameter::Stiffness;
-  o.data = std::make_shared<std::vector<Eigen::VectorXd>>(simulateClampedBarData(o, steps));
-  o.theta_stiffness = Eigen::Vector2d(0, 0);
-  return [o] { return std::make_unique<ClampedBar>(o); };
-}
+using test_support::sameBits;
 
 struct Estimate {
   Eigen::VectorXd state;
@@ -47,7 +38,7 @@ Estimate estimate(Ensemble& ensemble, const ModelFactory& factory, SigmaPointTyp
 
 TEST(Ensemble, ThreadsAreBitIdenticalToSerial) {
   const int steps = 150;
-  const ModelFactory factory = stiffnessBar(steps);
+  const ModelFactory factory = clampedBarTwinExperiment(ClampedBarParameter::Stiffness, steps);
   for (auto type : {SigmaPointType::Simplex, SigmaPointType::Star}) {
     SerialEnsemble serial(factory);
     const Estimate a = estimate(serial, factory, type, steps);
@@ -65,7 +56,7 @@ TEST(Ensemble, ThreadsAreBitIdenticalToSerial) {
 }
 
 TEST(Ensemble, EachColumnRunsOnItsOwnInstance) {
-  const ModelFactory factory = stiffnessBar(5);
+  const ModelFactory factory = clampedBarTwinExperiment(ClampedBarParameter::Stiffness, 5);
   int made = 0;
   const ModelFactory counting = [&] {
     ++made;
