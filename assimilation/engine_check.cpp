@@ -123,6 +123,7 @@ int main(int argc, char** argv) {
       MPI_Finalize();
       return status;
 #else
+      (void)fail_rank;
       std::fprintf(stderr, "built without MPI\n");
       return 2;
 #endif

@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <vector>
 
 namespace arteria::assimilation {
 
@@ -104,8 +105,6 @@ Eigen::MatrixXd meanAndBasisWeights(const SigmaPoints& sigma) {
   return coeff;
 }
 
-bool allFinite(const Eigen::VectorXd& v) { return v.allFinite(); }
-
 }  // namespace
 
 bool RoukfOptions::isValid(int p, std::string* why) const {
@@ -154,7 +153,7 @@ RoukfFilter::RoukfFilter(const ModelFactory& factory, Ensemble& ensemble, RoukfO
   x_.resize(n_);
   model_->getState({x_.data(), static_cast<std::size_t>(n_)});
   if (options_.initial_theta.size()) x_.tail(p_) = options_.initial_theta;
-  if (!allFinite(x_)) throw InvalidInput("model", "initial state is not finite");
+  if (!x_.allFinite()) throw InvalidInput("model", "initial state is not finite");
   L_ = Eigen::MatrixXd::Zero(n_, p_);
   L_.bottomRows(p_).setIdentity();
   Uinv_ = prior;  // U0 = (P0θ)⁻¹
