@@ -1,14 +1,8 @@
 # assimilation: the ROUKF, the model interface, ensemble engines (serial, TBB threads, MPI),
 # and Verdandi's ClampedBar as a test model.
 add_library(arteria_assimilation
-  sigma_points.cpp model.cpp ensemble.cpp roukf.cpp clamped_bar.cpp)
+  sigma_points.cpp model.cpp ensemble.cpp roukf.cpp roukf_checkpoint.cpp clamped_bar.cpp)
 target_link_libraries(arteria_assimilation PUBLIC arteria_core)
-# Checkpoints need core's HDF5 wrapper, which lands separately.
-set(assimilation_checkpoint_test)
-if(EXISTS ${PROJECT_SOURCE_DIR}/core/hdf5.cpp)
-  target_sources(arteria_assimilation PRIVATE roukf_checkpoint.cpp)
-  set(assimilation_checkpoint_test checkpoint_test.cpp)
-endif()
 
 set(ARTERIA_HAVE_MPI OFF)
 if(ARTERIA_WITH_MPI)
@@ -28,7 +22,7 @@ endif()
 if(ARTERIA_BUILD_TESTS)
   arteria_add_tests(arteria_assimilation
     sigma_points_test.cpp roukf_test.cpp ensemble_test.cpp clamped_bar_test.cpp
-    ${assimilation_checkpoint_test})
+    checkpoint_test.cpp)
   target_compile_definitions(arteria_assimilation_tests PRIVATE
     ARTERIA_ASSIMILATION_TESTDATA="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 
