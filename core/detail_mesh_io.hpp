@@ -153,11 +153,50 @@ inline std::int64_t loadInteger(const unsigned char* p, Scalar t, bool big_endia
 // Appends v as `sizeof(T)` bytes in the requested byte order.
 template <class T>
 void storeScalar(std::string& out, T v, bool big_endian) {
-  unsigned char b[sizeof(T)];
+  char b[sizeof(T)];
   std::memcpy(b, &v, sizeof(T));
+  if (big_endian != (std::endian::native == std::endian::big))
+    for (std::size_t i = 0; i < sizeof(T) / 2; ++i) std::swap(b[i], b[sizeof(T) - 1 - i]);
+  out.append(b, sizeof(T));
+}
+
+// values[i] converted to T, as bytes in the requested byte order.
+template <class T, class Values>
+std::string packScalars(const Values& values, bool big_endian) {
+  std::string out;
+  out.reserve(values.size() * sizeof(T));
+  for (auto v : values) storeScalar<T>(out, static_cast<T>(v), big_endian);
+  return out;
+}
+
+// n values of type t from p, converted to Out (double, or int64_t for integer types).
+template <class Out>
+void loadScalars(const unsigned char* p, Scalar t, bool big_endian, std::size_t n, Out* out) {
   const bool swap = big_endian != (std::endian::native == std::endian::big);
-  for (std::size_t i = 0; i < sizeof(T); ++i)
-    out.push_back(static_cast<char>(swap ? b[sizeof(T) - 1 - i] : b[i]));
+  auto run = [&](auto zero) {
+    using T = decltype(zero);
+    for (std::size_t i = 0; i < n; ++i, p += sizeof(T)) {
+      unsigned char b[sizeof(T)];
+      std::memcpy(b, p, sizeof(T));
+      if (swap)
+        for (std::size_t k = 0; k < sizeof(T) / 2; ++k) std::swap(b[k], b[sizeof(T) - 1 - k]);
+      T v;
+      std::memcpy(&v, b, sizeof(T));
+      out[i] = static_cast<Out>(v);
+    }
+  };
+  switch (t) {
+    case Scalar::Int8: return run(std::int8_t{});
+    case Scalar::UInt8: return run(std::uint8_t{});
+    case Scalar::Int16: return run(std::int16_t{});
+    case Scalar::UInt16: return run(std::uint16_t{});
+    case Scalar::Int32: return run(std::int32_t{});
+    case Scalar::UInt32: return run(std::uint32_t{});
+    case Scalar::Int64: return run(std::int64_t{});
+    case Scalar::UInt64: return run(std::uint64_t{});
+    case Scalar::Float32: return run(float{});
+    case Scalar::Float64: return run(double{});
+  }
 }
 
 // Whether every value of an integer array fits Int32 (else writers use Int64).
@@ -165,6 +204,23 @@ inline bool fitsInt32(const std::vector<double>& values) {
   for (double v : values)
     if (!(v >= -2147483648.0 && v <= 2147483647.0)) return false;
   return true;
+}
+
+// Body of the mesh fuzz targets: parse, then convert to a surface and to a volume. Any
+// arteria::Error is a correct answer; a crash, hang, leak or sanitizer report is a bug.
+inline void fuzzMeshParser(CellSoup (*parse)(std::string_view, const fs::path&), const std::uint8_t* data,
+                           std::size_t size) {
+  const fs::path file = "fuzz-input";
+  try {
+    CellSoup soup = parse(std::string_view(reinterpret_cast<const char*>(data), size), file);
+    CellSoup copy = soup;
+    try {
+      toSimplexMesh<3>(std::move(copy), file);
+    } catch (const Error&) {
+    }
+    toSimplexMesh<4>(std::move(soup), file);
+  } catch (const Error&) {
+  }
 }
 
 }  // namespace arteria::detail

@@ -1,12 +1,12 @@
 #include "core/hdf5.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.hpp"
+#include "core/detail_mesh_test_util.hpp"
 #include "core/error.hpp"
 
 namespace arteria {
@@ -14,18 +14,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path testDir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir = fs::path(::testing::TempDir()) / ("arteria_hdf5_" + std::to_string(getpid())) / info->name();
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-bool oracle(const std::string& args) {
-  const std::string cmd = std::string(ARTERIA_SYSTEM_PYTHON) + " " + ARTERIA_SOURCE_DIR + "/tests/oracles/mesh_oracle.py " + args;
-  return std::system(cmd.c_str()) == 0;
-}
+fs::path testDir() { return test::testDir("arteria_hdf5"); }
+bool oracle(const std::string& args) { return test::meshOracle(args); }
 
 TEST(H5File, WritesAndReadsEveryTypeWithGroups) {
   const auto dir = testDir();

@@ -1,13 +1,13 @@
 #include "core/mesh_io.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "core/detail_mesh_io.hpp"
+#include "core/detail_mesh_test_util.hpp"
 #include "core/error.hpp"
 #include "core/hdf5.hpp"
 
@@ -17,18 +17,8 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-fs::path testDir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir = fs::path(::testing::TempDir()) / ("arteria_mesh_io_" + std::to_string(getpid())) / (std::string(info->test_suite_name()) + "." + info->name());
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-bool oracle(const std::string& args) {
-  const std::string cmd = std::string(ARTERIA_SYSTEM_PYTHON) + " " + ARTERIA_SOURCE_DIR + "/tests/oracles/mesh_oracle.py " + args;
-  return std::system(cmd.c_str()) == 0;
-}
+fs::path testDir() { return test::testDir("arteria_mesh_io"); }
+bool oracle(const std::string& args) { return test::meshOracle(args); }
 
 // One python start for many oracle commands (starting python costs about a second).
 bool oracleBatch(const fs::path& dir, const std::vector<std::string>& jobs) {

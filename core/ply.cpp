@@ -215,21 +215,31 @@ std::string propertyName(const std::string& name, bool vertex) {
   return out;
 }
 
+// How each array is written: Int32 when it is an integer array that fits, else double.
+std::vector<bool> asInt(const DataArrays& arrays) {
+  std::vector<bool> out;
+  for (const auto& [name, array] : arrays) out.push_back(array.integer && fitsInt32(array.values));
+  return out;
+}
+
 void declare(std::string& out, const DataArrays& arrays, bool vertex) {
+  const auto as_int = asInt(arrays);
+  std::size_t k = 0;
   for (const auto& [name, array] : arrays) {
-    const char* type = array.integer && fitsInt32(array.values) ? "int" : "double";
+    const char* type = as_int[k++] ? "int" : "double";
     const std::string base = propertyName(name, vertex);
     for (int c = 0; c < array.components; ++c)
       out += std::string("property ") + type + " " + (array.components == 1 ? base : base + "_" + std::to_string(c)) + "\n";
   }
 }
 
-void store(std::string& out, const DataArrays& arrays, std::size_t entry) {
+void store(std::string& out, const DataArrays& arrays, const std::vector<bool>& as_int, std::size_t entry) {
+  std::size_t k = 0;
   for (const auto& [name, array] : arrays) {
-    const bool as_int = array.integer && fitsInt32(array.values);
+    const bool integer = as_int[k++];
     for (int c = 0; c < array.components; ++c) {
       const double v = array.values[entry * array.components + c];
-      if (as_int) storeScalar<std::int32_t>(out, static_cast<std::int32_t>(v), false);
+      if (integer) storeScalar<std::int32_t>(out, static_cast<std::int32_t>(v), false);
       else storeScalar<double>(out, v, false);
     }
   }
@@ -248,14 +258,15 @@ std::string formatPly(const TriangleMesh& mesh) {
   out += "property list uchar int vertex_indices\n";
   declare(out, mesh.cell_data, false);
   out += "end_header\n";
+  const auto point_int = asInt(mesh.point_data), cell_int = asInt(mesh.cell_data);
   for (std::size_t p = 0; p < mesh.points.size(); ++p) {
     for (int a = 0; a < 3; ++a) storeScalar<double>(out, mesh.points[p][a], false);
-    store(out, mesh.point_data, p);
+    store(out, mesh.point_data, point_int, p);
   }
   for (std::size_t c = 0; c < mesh.cells.size(); ++c) {
     out.push_back(3);
     for (int a = 0; a < 3; ++a) storeScalar<std::int32_t>(out, mesh.cells[c][a], false);
-    store(out, mesh.cell_data, c);
+    store(out, mesh.cell_data, cell_int, c);
   }
   return out;
 }

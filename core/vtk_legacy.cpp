@@ -246,19 +246,19 @@ class LegacyReader {
       fail("truncated: " + std::to_string(n) + " values expected");
     v.real.resize(n);
     if (v.is_integer) v.integer.resize(n);
+    if (binary_) {
+      const auto* p = reinterpret_cast<const unsigned char*>(s_.data() + pos_);
+      loadScalars(p, type, true, n, v.real.data());
+      if (v.is_integer) loadScalars(p, type, true, n, v.integer.data());
+      pos_ += n * size;
+      return v;
+    }
     for (std::size_t i = 0; i < n; ++i) {
-      if (binary_) {
-        const auto* p = reinterpret_cast<const unsigned char*>(s_.data() + pos_);
-        if (v.is_integer) v.integer[i] = loadInteger(p, type, true);
-        v.real[i] = v.is_integer && type != Scalar::UInt64 ? static_cast<double>(v.integer[i]) : loadScalar(p, type, true);
-        pos_ += size;
-      } else {
-        const std::string_view t = token();
-        if (t.empty()) fail("truncated: " + std::to_string(n) + " values expected, got " + std::to_string(i));
-        const bool ok = v.is_integer ? parseNumber(t, v.integer[i]) : parseNumber(t, v.real[i]);
-        if (!ok) fail("'" + std::string(t.substr(0, 40)) + "' is not a number");
-        if (v.is_integer) v.real[i] = static_cast<double>(v.integer[i]);
-      }
+      const std::string_view t = token();
+      if (t.empty()) fail("truncated: " + std::to_string(n) + " values expected, got " + std::to_string(i));
+      const bool ok = v.is_integer ? parseNumber(t, v.integer[i]) : parseNumber(t, v.real[i]);
+      if (!ok) fail("'" + std::string(t.substr(0, 40)) + "' is not a number");
+      if (v.is_integer) v.real[i] = static_cast<double>(v.integer[i]);
     }
     return v;
   }

@@ -4,6 +4,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <array>
 #include <limits>
 #include <optional>
 
@@ -233,10 +234,30 @@ class Base64Reader {
  public:
   explicit Base64Reader(std::string_view s) : s_(s) {}
   bool read(std::size_t n, std::string& out) {
+    const std::size_t start = out.size();
+    out.resize(start + n);
+    char* dst = out.data() + start;
     while (n > 0) {
-      if (have_ == used_ && !decodeQuartet()) return false;
+      // Fast path: whole quartets without blanks or padding straight into the output.
+      while (n >= 3 && used_ == have_ && pos_ + 4 <= s_.size()) {
+        const int a = value(s_[pos_]), b = value(s_[pos_ + 1]), c = value(s_[pos_ + 2]), d = value(s_[pos_ + 3]);
+        if ((a | b | c | d) < 0) break;
+        const unsigned bits = (a << 18) | (b << 12) | (c << 6) | d;
+        dst[0] = static_cast<char>(bits >> 16);
+        dst[1] = static_cast<char>(bits >> 8);
+        dst[2] = static_cast<char>(bits);
+        dst += 3;
+        n -= 3;
+        pos_ += 4;
+      }
+      if (n == 0) break;
+      if (have_ == used_ && !decodeQuartet()) {
+        out.resize(dst - out.data());
+        return false;
+      }
       const std::size_t take = std::min<std::size_t>(n, have_ - used_);
-      out.append(buf_ + used_, take);
+      std::memcpy(dst, buf_ + used_, take);
+      dst += take;
       used_ += take;
       n -= take;
     }
@@ -247,12 +268,14 @@ class Base64Reader {
 
  private:
   static int value(char c) {
-    if (c >= 'A' && c <= 'Z') return c - 'A';
-    if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-    if (c >= '0' && c <= '9') return c - '0' + 52;
-    if (c == '+') return 62;
-    if (c == '/') return 63;
-    return -1;
+    static const auto table = [] {
+      std::array<signed char, 256> t{};
+      t.fill(-1);
+      const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+      for (int i = 0; i < 64; ++i) t[static_cast<unsigned char>(digits[i])] = static_cast<signed char>(i);
+      return t;
+    }();
+    return table[static_cast<unsigned char>(c)];
   }
   bool decodeQuartet() {
     int v[4];
@@ -431,15 +454,10 @@ Decoded decodeArray(const XmlElement& el, const Context& ctx) {
   const std::size_t n = bytes.size() / size;
   const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
   d.values.resize(n);
-  if (integer) d.integers.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    if (integer) {
-      d.integers[i] = loadInteger(p + i * size, d.type, ctx.big_endian);
-      d.values[i] = d.type == Scalar::UInt64 ? loadScalar(p + i * size, d.type, ctx.big_endian)
-                                             : static_cast<double>(d.integers[i]);
-    } else {
-      d.values[i] = loadScalar(p + i * size, d.type, ctx.big_endian);
-    }
+  loadScalars(p, d.type, ctx.big_endian, n, d.values.data());
+  if (integer) {
+    d.integers.resize(n);
+    loadScalars(p, d.type, ctx.big_endian, n, d.integers.data());
   }
   return d;
 }
@@ -521,24 +539,22 @@ void addDataArrays(DataArrays& target, const XmlElement* section, std::size_t tu
 
 std::string base64(std::string_view bytes) {
   static const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((bytes.size() + 2) / 3 * 4);
+  std::string out((bytes.size() + 2) / 3 * 4, '=');
+  const auto* in = reinterpret_cast<const unsigned char*>(bytes.data());
+  char* o = out.data();
   std::size_t i = 0;
-  for (; i + 2 < bytes.size(); i += 3) {
-    const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) | (static_cast<unsigned char>(bytes[i + 1]) << 8) |
-                       static_cast<unsigned char>(bytes[i + 2]);
-    out += digits[v >> 18];
-    out += digits[(v >> 12) & 63];
-    out += digits[(v >> 6) & 63];
-    out += digits[v & 63];
+  for (; i + 2 < bytes.size(); i += 3, o += 4) {
+    const unsigned v = (in[i] << 16) | (in[i + 1] << 8) | in[i + 2];
+    o[0] = digits[v >> 18];
+    o[1] = digits[(v >> 12) & 63];
+    o[2] = digits[(v >> 6) & 63];
+    o[3] = digits[v & 63];
   }
   if (i < bytes.size()) {
-    unsigned v = static_cast<unsigned char>(bytes[i]) << 16;
-    if (i + 1 < bytes.size()) v |= static_cast<unsigned char>(bytes[i + 1]) << 8;
-    out += digits[v >> 18];
-    out += digits[(v >> 12) & 63];
-    out += i + 1 < bytes.size() ? digits[(v >> 6) & 63] : '=';
-    out += '=';
+    const unsigned v = (in[i] << 16) | (i + 1 < bytes.size() ? in[i + 1] << 8 : 0);
+    o[0] = digits[v >> 18];
+    o[1] = digits[(v >> 12) & 63];
+    if (i + 1 < bytes.size()) o[2] = digits[(v >> 6) & 63];
   }
   return out;
 }
@@ -558,14 +574,6 @@ std::string xmlEscape(std::string_view s) {
   return out;
 }
 
-template <class T, class Values>
-std::string packed(const Values& values) {
-  std::string bytes;
-  bytes.reserve(values.size() * sizeof(T));
-  for (auto v : values) storeScalar<T>(bytes, static_cast<T>(v), false);
-  return bytes;
-}
-
 void writeArray(std::string& out, const std::string& indent, const char* type, const std::string& name,
                 int components, const std::string& bytes) {
   std::string header;
@@ -579,11 +587,11 @@ void writeData(std::string& out, const char* section, const DataArrays& arrays) 
   out += std::string("      <") + section + ">\n";
   for (const auto& [name, array] : arrays) {
     if (!array.integer)
-      writeArray(out, "        ", "Float64", name, array.components, packed<double>(array.values));
+      writeArray(out, "        ", "Float64", name, array.components, packScalars<double>(array.values, false));
     else if (fitsInt32(array.values))
-      writeArray(out, "        ", "Int32", name, array.components, packed<std::int32_t>(array.values));
+      writeArray(out, "        ", "Int32", name, array.components, packScalars<std::int32_t>(array.values, false));
     else
-      writeArray(out, "        ", "Int64", name, array.components, packed<std::int64_t>(array.values));
+      writeArray(out, "        ", "Int64", name, array.components, packScalars<std::int64_t>(array.values, false));
   }
   out += std::string("      </") + section + ">\n";
 }
@@ -678,15 +686,15 @@ std::string formatVtkXml(const CellSoup& soup, bool poly_data) {
   xyz.reserve(soup.points.size() * 3);
   for (const auto& p : soup.points) xyz.insert(xyz.end(), {p.x(), p.y(), p.z()});
   out += "      <Points>\n";
-  writeArray(out, "        ", "Float64", "Points", 3, packed<double>(xyz));
+  writeArray(out, "        ", "Float64", "Points", 3, packScalars<double>(xyz, false));
   out += "      </Points>\n";
   const char* section = poly_data ? "Polys" : "Cells";
   out += std::string("      <") + section + ">\n";
-  writeArray(out, "        ", "Int64", "connectivity", 1, packed<std::int64_t>(soup.connectivity));
+  writeArray(out, "        ", "Int64", "connectivity", 1, packScalars<std::int64_t>(soup.connectivity, false));
   // VTK offsets name where each cell ends: drop the leading zero.
   const std::vector<std::int64_t> ends(soup.offsets.begin() + 1, soup.offsets.end());
-  writeArray(out, "        ", "Int64", "offsets", 1, packed<std::int64_t>(ends));
-  if (!poly_data) writeArray(out, "        ", "UInt8", "types", 1, packed<std::uint8_t>(soup.types));
+  writeArray(out, "        ", "Int64", "offsets", 1, packScalars<std::int64_t>(ends, false));
+  if (!poly_data) writeArray(out, "        ", "UInt8", "types", 1, packScalars<std::uint8_t>(soup.types, false));
   out += std::string("      </") + section + ">\n";
   out += "    </Piece>\n";
   out += std::string("  </") + type + ">\n</VTKFile>\n";
