@@ -68,7 +68,9 @@ double ownQueriesPerSecond(const TriangleMesh& mesh, SignRule rule, const std::v
   const double b = seconds([&] { f = std::make_unique<SignedDistanceField>(mesh, o); });
   if (build_s) *build_s = b;
   std::vector<double> d;
-  const double s = seconds([&] { d = f->signedDistances(pts); });
+  // Best of two: the machine is shared, the faster run is the less disturbed one.
+  const double s = std::min(seconds([&] { d = f->signedDistances(pts); }),
+                            seconds([&] { d = f->signedDistances(pts); }));
   return pts.size() / s;
 }
 
@@ -87,12 +89,13 @@ double cgalQueriesPerSecond(const TriangleMesh& mesh, const std::vector<Vec3>& p
     tree.accelerate_distance_queries();
   });
   std::vector<double> d(pts.size());
-  const double s = seconds([&] {
+  auto run = [&] {
     tbb::parallel_for(std::size_t{0}, pts.size(), [&](std::size_t i) {
       const K::Point_3 q(pts[i].x(), pts[i].y(), pts[i].z());
       d[i] = std::sqrt(CGAL::squared_distance(q, tree.closest_point_and_primitive(q).first));
     });
-  });
+  };
+  const double s = std::min(seconds(run), seconds(run));
   return pts.size() / s;
 }
 

@@ -122,6 +122,7 @@ int main(int argc, char** argv) {
     const int modes = !like_path.empty() + !points_path.empty() + !target_path.empty() + !labels_path.empty();
     if (modes != 1)
       throw InvalidOption("--mesh", "give one of --like IMAGE, --points CSV, --target MESH (with --mesh), or --labels IMAGE");
+    if (std::isfinite(band) && like_path.empty()) throw InvalidOption("--band", "applies only to --like volumes");
     const SignRule rule = parseSignRule(sign);
     cli::ToolRun run("sdf", common);
     run.config["sign"] = sign;

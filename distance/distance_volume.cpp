@@ -84,6 +84,7 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
   const bool block_negative = block_sign && centreNegative();
   if (!block_sign) carry.valid = false;
   int hint = carry.hint;
+  int centre_sign = -1;  // pseudonormal rule: centre's sign once needed (1: negative)
   Carry slice_start, row_start;  // first voxel of the previous slice / row, winding rule
   for (int k = lo[2]; k < hi[2]; ++k)
     for (int j = lo[1]; j < hi[1]; ++j) {
@@ -93,10 +94,19 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
         double d;
         bool negative = false;
         if (f.rule == SignRule::Pseudonormal) {
-          const ClosestHit hit = f.closest(p, INFINITY, hint);
-          hint = hit.triangle;
-          d = std::sqrt(hit.squared_distance);
-          negative = f.negative(p, hit);
+          // In a block clear of the surface, voxels beyond the band take the centre's sign
+          // (as in far blocks), so a bounded query suffices.
+          const bool bounded = narrow && centre_clear > half_diagonal;
+          const ClosestHit hit = f.closest(p, bounded ? band * band : INFINITY, hint);
+          if (hit.triangle >= 0) {
+            hint = hit.triangle;
+            d = std::sqrt(hit.squared_distance);
+            negative = f.negative(p, hit);
+          } else {
+            d = INFINITY;
+            if (centre_sign < 0) centre_sign = centreNegative();
+            negative = centre_sign == 1;
+          }
         } else {
           const ClosestHit hit = f.closest(p, narrow ? band * band : INFINITY, hint);
           if (hit.triangle >= 0) hint = hit.triangle;

@@ -17,7 +17,8 @@ struct DistanceVolumeOptions {
   // the exact signed distance; all others get +band_mm or -band_mm with their sign. The
   // sign of those far voxels is exact for the winding-number rule; for the pseudonormal
   // rule (open surfaces, whose sign is not constant away from the surface) it is the sign
-  // of the centre of their 4^3-voxel block. Infinity (default) computes every voxel.
+  // of the centre of their 4^3-voxel block when that block holds no surface, else their own.
+  // Infinity (default) computes every voxel.
   double band_mm = INFINITY;
   std::string validate() const;
 };

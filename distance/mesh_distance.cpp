@@ -270,15 +270,17 @@ void buildBvh(SignedDistanceField::Impl& impl) {
   // Surface-area heuristic over 16 centroid bins per axis (fewer overlapping boxes than a
   // median split, so fewer nodes visited per query); median split when binning cannot
   // separate. Deterministic: a pure function of the input order.
-  auto splitPosition = [&](int begin, int end, const Vec3& clo, const Vec3& chi) {
+  auto splitPosition = [&](int begin, int end, const Vec3& clo, const Vec3& chi, int depth) {
     constexpr int kBins = 16;
+    // Below this depth only median splits: the tree stays within the traversal stacks.
+    constexpr int kMaxSahDepth = 40;
     auto area = [](const Vec3& lo, const Vec3& hi) {
       const Vec3 d = (hi - lo).cwiseMax(0.0);
       return d.x() * d.y() + d.y() * d.z() + d.z() * d.x();
     };
     double best_cost = INFINITY;
     int best_axis = -1, best_bin = 0;
-    for (int axis = 0; axis < 3; ++axis) {
+    for (int axis = 0; axis < 3 && depth < kMaxSahDepth; ++axis) {
       const double extent = chi[axis] - clo[axis];
       if (!(extent > 0)) continue;
       std::array<int, kBins> count{};
@@ -323,7 +325,7 @@ void buildBvh(SignedDistanceField::Impl& impl) {
     });
     return mid;
   };
-  auto build = [&](auto&& self, int begin, int end) -> void {
+  auto build = [&](auto&& self, int begin, int end, int depth) -> void {
     const int index = static_cast<int>(impl.nodes.size());
     impl.nodes.emplace_back();
     Vec3 lo = Vec3::Constant(INFINITY), hi = Vec3::Constant(-INFINITY);
@@ -342,12 +344,12 @@ void buildBvh(SignedDistanceField::Impl& impl) {
       impl.nodes[index].count = end - begin;
       return;
     }
-    const int mid = splitPosition(begin, end, clo, chi);
-    self(self, begin, mid);
+    const int mid = splitPosition(begin, end, clo, chi, depth);
+    self(self, begin, mid, depth + 1);
     impl.nodes[index].first = static_cast<int>(impl.nodes.size());
-    self(self, mid, end);
+    self(self, mid, end, depth + 1);
   };
-  build(build, 0, nt);
+  build(build, 0, nt, 0);
   impl.packed.resize(nt);
   for (int i = 0; i < nt; ++i) {
     const auto& c = cells[order[i]];

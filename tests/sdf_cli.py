@@ -211,6 +211,8 @@ rc, err = run("--mesh", path("sphere.ply"), "--points", path("nan.csv"), "--out"
 check(rc == 2 and "nan.csv" in err, "NaN point: %d %s" % (rc, err))
 expect_error(["--mesh", path("sphere.ply"), "--points", path("points.csv"), "--out", path("pts")], "not empty",
              "non-empty output directory")
+expect_error(["--mesh", path("sphere.ply"), "--points", path("points.csv"), "--band", "2", "--out", path("e8")],
+             "--band", "band without a volume")
 rc, err = run("--mesh", path("sphere.ply"), "--out", path("e6"))
 check(rc == 2, "no mode: %d %s" % (rc, err))
 nib.save(nib.Nifti1Image(np.zeros((4, 4, 4), np.uint8), np.eye(4)), path("blank.nii.gz"))
