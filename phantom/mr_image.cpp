@@ -125,6 +125,9 @@ std::string validate(const MrImageOptions& o, const TubeModel& m) {
     return "image.flow_contrast: must be in (-1, 1)";
   for (double v : {o.lumen, o.bath, o.wall, o.layer, o.air})
     if (!std::isfinite(v) || v < 0) return "image.lumen: signal levels must be >= 0";
+  const double rc = m.options().tube.curvature_radius_mm;
+  if (rc > 0 && o.bath_radius_mm >= rc / 2)
+    return "image.bath_radius_mm: must be below half the tube's curvature radius";
   // The largest outer surface over a cycle must stay inside the bath.
   const auto& w = m.options().waveform;
   double outer = 0;
@@ -204,9 +207,11 @@ ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_
         offsets.push_back(to_mm * Vec3((a + 0.5) / n_in - 0.5, (b + 0.5) / n_in - 0.5, 0) +
                           slice_normal * (((c + 0.5) / n_through - 0.5) * thickness));
   // A voxel whose support lies within one material is evaluated once, at its centre.
-  // Both s and r are 1-Lipschitz for a straight tube; 10 % covers a gentle bend.
-  const double half_diagonal =
-      0.5 * std::hypot(o.spacing_mm.x(), o.spacing_mm.y(), thickness) * 1.1 + 1e-9;
+  // r (distance to the axis) is 1-Lipschitz; s is too for a straight tube, and grows at
+  // most by rc / (rc - r) around a bend of radius rc (r < bath radius < rc / 2).
+  const double rc = m.options().tube.curvature_radius_mm;
+  const double half_diagonal = 0.5 * std::hypot(o.spacing_mm.x(), o.spacing_mm.y(), thickness) + 1e-9;
+  const double half_diagonal_s = rc > 0 ? half_diagonal * rc / (rc - o.bath_radius_mm) : half_diagonal;
   const double collar_c = m.collarCentre_mm(), collar_half = m.options().collar.length_mm / 2;
   const double strap_start =
       m.length_mm() * (m.options().regions.count - m.options().strap.regions) /
@@ -228,10 +233,10 @@ ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_
           double inner, lumen;
           table.at(c.s_mm, inner, lumen);
           const double layer = outerLayer_mm(m, c.s_mm);
-          const double reach = half_diagonal * (1 + table.max_slope);
+          const double reach = half_diagonal + half_diagonal_s * table.max_slope;
           const bool near_edge =
-              std::abs(std::abs(c.s_mm - collar_c) - collar_half) < half_diagonal ||
-              std::abs(c.s_mm - strap_start) < half_diagonal;
+              std::abs(std::abs(c.s_mm - collar_c) - collar_half) < half_diagonal_s ||
+              std::abs(c.s_mm - strap_start) < half_diagonal_s;
           const double gap = std::min(
               {std::abs(c.r_mm - inner), std::abs(c.r_mm - inner - m.wall_mm()),
                std::abs(c.r_mm - inner - m.wall_mm() - layer), std::abs(c.r_mm - o.bath_radius_mm)});

@@ -80,6 +80,48 @@ TEST(MrImage, PartialVolumeGivesTheLumenArea) {
   }
 }
 
+TEST(MrImage, VoxelsAverageTheirSupportEvenWhenBentAndOblique) {
+  // Brute force: every voxel averaged over the same sub-samples with the exact model
+  // (no radius table, no single-material shortcut).
+  TubeModelOptions mo;
+  mo.tube.curvature_radius_mm = 120;
+  const TubeModel m(mo);
+  MrImageOptions o = oneFrame();
+  o.size = {36, 36, 12};
+  o.rotation_deg = Vec3(12, -7, 25);
+  o.bias_amplitude = 0;
+  o.snr = 0;
+  o.in_plane_supersampling = 3;
+  const ImageSeries cine = renderCine(m, o, 1);
+  const ImageF& f = cine.frames[0];
+  const ImageGeometry& g = f.geometry;
+  const Mat3 a = g.indexToPhysicalMatrix();
+  const int nt = static_cast<int>(std::ceil(3.0 / o.through_plane_step_mm));
+  int differing = 0;
+  double worst = 0;
+  for (int k = 0; k < 12; ++k)
+    for (int j = 0; j < 36; ++j)
+      for (int i = 0; i < 36; ++i) {
+        double sum = 0;
+        int n = 0;
+        for (int c = 0; c < nt; ++c)
+          for (int b = 0; b < 3; ++b)
+            for (int q = 0; q < 3; ++q, ++n) {
+              const Vec3 x = g.indexToPhysical(Vec3(i, j, k)) +
+                             a * Vec3((q + 0.5) / 3 - 0.5, (b + 0.5) / 3 - 0.5, 0) +
+                             g.direction.col(2) * (((c + 0.5) / nt - 0.5) * 3.0);
+              sum += tissueSignal(m, o, x, 0.0);
+            }
+        const double d = std::abs(f.at(i, j, k) - sum / n);
+        worst = std::max(worst, d);
+        differing += d > 2e-3;
+      }
+  // Lumen brightness is taken at the voxel centre for single-material voxels and the
+  // radius table may move a sub-sample lying within 1e-5 mm of an interface.
+  EXPECT_LT(differing, 36 * 36 * 12 / 1000);
+  EXPECT_LT(worst, 0.02);
+}
+
 TEST(MrImage, NoiseIsRicianWithTheRequestedSnr) {
   const TubeModel m{TubeModelOptions{}};
   MrImageOptions o = oneFrame();
