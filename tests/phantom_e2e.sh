@@ -85,6 +85,7 @@ curved)
 JSON
   "$phantom" --out cv --config curved.json --seed 9 --quiet || bad "curved run failed"
   "$python" "$oracle" truth cv || fail=1
+  "$python" "$oracle" rings cv || fail=1
   ;;
 badinput)
   echo '{"image": {"snrr": 10}}' >typo.json

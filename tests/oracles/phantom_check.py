@@ -6,6 +6,8 @@
                                  pressure.csv against the law, NIfTI geometry vs truth.json
   phantom_check.py image   DIR   lumen radius from the image by a sub-voxel edge fit per
                                  slice vs the truth surfaces; noise SNR and bias amplitude
+  phantom_check.py rings   DIR   the same edge fit along each truth ring's plane, for bent
+                                 tubes and oblique grids
   phantom_check.py pvtest  DIR PVDIR   arteria-pvtest's E at 47 mmHg vs the simulated E (2 %)
 
 Prints the figures measured and exits 1 on failure.
@@ -233,6 +235,57 @@ def check_image(d):
           f"bath level {coef[0]:.4f}")
 
 
+def check_image_rings(d):
+    """Any grid and centreline: rays in each truth ring's cross-section plane, sampled
+    trilinearly in the volume through the NIfTI affine, fitted like check_image."""
+    truth = load(d)
+    o = truth["options"]
+    img = nib.load(f"{d}/cine.nii.gz")
+    data = np.asarray(img.dataobj, dtype=np.float64)
+    lps_to_index = np.linalg.inv(np.diag([-1, -1, 1, 1]) @ img.affine)
+    times, s, centre, radius, _ = ring_radii(d, truth)
+    with h5py.File(f"{d}/truth_surfaces.h5", "r") as f:
+        pts = f["points"][...]
+    na = truth["surfaces"]["nodes_around"]
+    pts = pts.reshape(len(times), len(s), na, 3)
+    h = o["tube"]["wall_mm"]
+    collar_half = o["collar"]["length_mm"] / 2
+    strap = [r for r in truth["regions"] if r["strapped"]]
+    sp = truth["image"]["spacing_mm"]
+    margin = 0.5 * math.sqrt(sp[0] ** 2 + sp[1] ** 2 + truth["image"]["slice_thickness_mm"] ** 2)
+    angles = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+    errors = []
+    for i in range(0, len(s), 4):
+        if abs(s[i] - truth["collar_centre_mm"]) < collar_half + 2 * margin:
+            continue
+        if s[i] < 2 * margin or s[i] > s[-1] - 2 * margin:
+            continue
+        if strap and abs(s[i] - strap[0]["start_mm"]) < 2 * margin:
+            continue
+        layer = o["strap"]["thickness_mm"] if strap and s[i] > strap[0]["start_mm"] else 0
+        for f in range(len(times)):
+            c = centre[f, i]
+            e1 = pts[f, i, 0] - c
+            e1 /= np.linalg.norm(e1)
+            e2 = pts[f, i, na // 4] - c
+            e2 -= e1 * (e1 @ e2)
+            e2 /= np.linalg.norm(e2)
+            r = np.arange(radius[f, i] - 6, radius[f, i] + h + layer + 7, 0.1)
+            x = (c[None, None, :] + r[None, :, None] * (np.cos(angles)[:, None, None] * e1
+                                                        + np.sin(angles)[:, None, None] * e2))
+            idx = x.reshape(-1, 3) @ lps_to_index[:3, :3].T + lps_to_index[:3, 3]
+            if np.any(idx < 0) or np.any(idx > np.array(data.shape[:3]) - 1):
+                continue  # the ring's neighbourhood leaves the field of view
+            prof = ndimage.map_coordinates(data[..., f], idx.T, order=1).reshape(len(angles), len(r)).mean(axis=0)
+            errors.append(edge_fit(r, prof, h + layer, r[np.argmin(prof)] - h / 2) - radius[f, i])
+    errors = np.array(errors)
+    voxel = min(sp[0], sp[1])
+    print(f"     ring edge fit on {errors.size} ring-frames: mean {errors.mean():+.3f} mm, "
+          f"rms {np.sqrt(np.mean(errors ** 2)):.3f} mm, max |err| {np.abs(errors).max():.3f} mm (voxel {voxel} mm)")
+    check(errors.size > 0 and abs(errors.mean()) < 0.1 * voxel and np.abs(errors).max() < 0.3 * voxel,
+          "image lumen radius along the truth rings matches (mean < 0.1 voxel, max < 0.3 voxel)")
+
+
 def check_pvtest(d, pvdir):
     truth = load(d)
     with open(f"{pvdir}/summary.json") as f:
@@ -259,6 +312,8 @@ if __name__ == "__main__":
         check_truth(sys.argv[2])
     elif mode == "image":
         check_image(sys.argv[2])
+    elif mode == "rings":
+        check_image_rings(sys.argv[2])
     elif mode == "pvtest":
         check_pvtest(sys.argv[2], sys.argv[3])
     else:
