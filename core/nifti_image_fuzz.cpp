@@ -1,35 +1,11 @@
-// libFuzzer target for the NIfTI reader: the input is written to a temporary .nii (or
-// .nii.gz when it starts with the gzip magic) and read as an image, or as a series when the
-// reader says it is one. Any arteria::Error is a correct answer; a crash, leak or sanitizer
-// report is a bug.
-#include <unistd.h>
-
-#include <cstdint>
-#include <fstream>
-#include <string>
-
-#include "core/error.hpp"
-#include "core/image_io.hpp"
-
-// RAM-backed when available: the file is rewritten for every input.
-static std::string fuzzDirectory() {
-  return access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp";
-}
+// libFuzzer target for the NIfTI reader: the input becomes a temporary .nii, or .nii.gz
+// when it starts with the gzip magic.
+#include "core/image_io_fuzz.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  static const std::string base = fuzzDirectory() + "/arteria-fuzz-nifti-" + std::to_string(getpid());
-  const bool gz = size >= 2 && data[0] == 0x1f && data[1] == 0x8b;
-  const std::string path = base + (gz ? ".nii.gz" : ".nii");
-  std::ofstream(path, std::ios::binary | std::ios::trunc)
-      .write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
-  try {
-    arteria::readImage(path);
-  } catch (const arteria::InvalidInput&) {
-    try {
-      arteria::readSeries(path);
-    } catch (const arteria::Error&) {
-    }
-  } catch (const arteria::Error&) {
-  }
+  static const std::string plain = arteria::fuzz::scratchPath("nifti", ".nii");
+  static const std::string gz = arteria::fuzz::scratchPath("nifti", ".nii.gz");
+  const bool is_gz = size >= 2 && data[0] == 0x1f && data[1] == 0x8b;
+  arteria::fuzz::readImageFile(data, size, is_gz ? gz : plain);
   return 0;
 }

@@ -426,9 +426,17 @@ LoadedImage readNifti(const std::filesystem::path& path, Expect expect) {
 
 namespace {
 
-// Fills the fields NIfTI-1 and NIfTI-2 share (same names, different widths).
+// Fills a NIfTI-1 or NIfTI-2 header (same field names, different widths).
 template <class Header>
 void fillHeader(Header& h, const FramesToWrite& frames, const ImageWriteOptions& options) {
+  std::memset(&h, 0, sizeof h);
+  h.sizeof_hdr = sizeof h;
+  h.vox_offset = sizeof h + 4;  // header, then the 4-byte extension flag
+  if constexpr (sizeof h == 348) {
+    std::memcpy(h.magic, "n+1\0", 4);
+  } else {
+    std::memcpy(h.magic, "n+2\0\r\n\032\n", 8);
+  }
   const ImageF& f0 = *frames.frames.front();
   const ImageGeometry& g = f0.geometry;
   const int nt = static_cast<int>(frames.frames.size());
@@ -577,27 +585,19 @@ void writeNifti(const std::filesystem::path& target, const std::filesystem::path
     if (f0.geometry.size[a] > 32767) version = 2;
   if (frames.frames.size() > 32767 || nc > 32767) version = 2;
 
-  Sink sink(tmp, target, isGzipName(target), options.compression_level);
-  const char extension_flag[4] = {0, 0, 0, 0};  // no extensions
-  if (version == 1) {
-    nifti_1_header h;
-    std::memset(&h, 0, sizeof h);
-    h.sizeof_hdr = 348;
-    std::memcpy(h.magic, "n+1\0", 4);
-    h.vox_offset = 352;
-    fillHeader(h, frames, options);
-    sink.write(&h, sizeof h);
-  } else {
-    nifti_2_header h;
-    std::memset(&h, 0, sizeof h);
-    h.sizeof_hdr = 540;
-    std::memcpy(h.magic, "n+2\0\r\n\032\n", 8);
-    h.vox_offset = 544;
-    fillHeader(h, frames, options);
-    sink.write(&h, sizeof h);
-  }
-  sink.write(extension_flag, 4);
   if (!hostIsLittleEndian()) throw IoError(target, "big-endian hosts are not supported");
+  Sink sink(tmp, target, isGzipName(target), options.compression_level);
+  auto emit = [&](auto header) {
+    fillHeader(header, frames, options);
+    sink.write(&header, sizeof header);
+  };
+  if (version == 1) {
+    emit(nifti_1_header{});
+  } else {
+    emit(nifti_2_header{});
+  }
+  const char extension_flag[4] = {0, 0, 0, 0};  // no extensions
+  sink.write(extension_flag, 4);
 
   const std::size_t voxels = f0.geometry.voxelCount();
   std::vector<unsigned char> block(voxels * pixelSize(options.pixel_type));
