@@ -684,10 +684,13 @@ PreparedSurface prepareVesselSurface(const TriangleMesh& input,
   if (!clip_out && end_loop.empty())
     throw InvalidInput(subject, fmt::format("the vessel is closed at its outlet end near {}: give an "
                                             "outlet clip position", at(m.points[end[0]])));
-  for (double s : {options.clip_inlet_mm, options.clip_outlet_mm})
+  for (const bool inlet : {true, false}) {
+    const double s = inlet ? options.clip_inlet_mm : options.clip_outlet_mm;
     if (!std::isnan(s) && s >= line.length())
-      throw InvalidOption("clip", fmt::format("arc length {:.2f} mm is beyond the end of the "
-                                              "centreline ({:.2f} mm long)", s, line.length()));
+      throw InvalidOption(inlet ? "clip_inlet_mm" : "clip_outlet_mm",
+                          fmt::format("arc length {:.2f} mm is beyond the end of the centreline of "
+                                      "{} ({:.2f} mm long)", s, subject, line.length()));
+  }
   auto clip = [&](double s, bool inlet) {
     const Vec3 centre = line.pointAt(s);
     const Vec3 tangent = line.tangentAt(s);

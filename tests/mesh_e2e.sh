@@ -2,6 +2,7 @@
 # arteria-mesh end to end. usage: mesh_e2e.sh MODE MESH PHANTOM PYTHON SOURCE_DIR WORK
 #   cylinder: analytic volumes, exact interface, thickness, regions; meshio reads everything
 #   phantom:  a truth surface of arteria-phantom (frame 2) meshes; meshio reads the outputs
+#   segment:  a surface segmented by arteria-segment from the phantom's images, clipped
 #   badinput: holes, self-intersections, non-manifold edges, a too-thick wall -> exit 2
 set -u
 mode=$1 mesh=$2 phantom=$3 py=$4 src=$5 work=$6
@@ -36,6 +37,19 @@ phantom)
     --surface-h5 "$work/ph/truth_surfaces.h5" --frame 2 || fail "oracle"
   "$mesh" --surface "$work/ph/truth_surfaces.h5" --frame 100000 --out "$work/bad" --quiet 2> "$work/err"
   [ $? -eq 2 ] && grep -q "frame" "$work/err" || fail "bad frame: $(cat "$work/err")"
+  ;;
+segment)
+  # A real segmentation: arteria-segment on the phantom's cine series. Its open ends are
+  # not planar, so they are clipped (and without clips the tool says so).
+  segment=$(dirname "$mesh")/arteria-segment
+  "$phantom" --out "$work/ph" --quiet || fail "arteria-phantom exit $?"
+  "$segment" --series "$work/ph/cine.nii.gz" --cylinder 0,0,-42,0,0,42,9.25 --out "$work/seg" --quiet \
+    || fail "arteria-segment exit $?"
+  "$mesh" --surface "$work/seg/surfaces.h5" --frame 0 --out "$work/raw" --quiet 2> "$work/err"
+  [ $? -eq 2 ] && grep -q "is not planar" "$work/err" || fail "unclipped segmentation: $(cat "$work/err")"
+  "$mesh" --surface "$work/seg/surfaces.h5" --frame 0 --out "$work/out" --quiet --size-min 1.5 --size-max 3 \
+    --clip-inlet 5 --clip-outlet 50 || fail "arteria-mesh on the segmentation exit $?"
+  "$py" "$src/tests/oracles/mesh_volume_check.py" "$work/out" --generic || fail "oracle"
   ;;
 badinput)
   expect2() {  # name, expected text, surface, extra options
