@@ -5,7 +5,9 @@
 //   arteria-segment --series cine.nii.gz --template-image t.nii.gz --template-mesh t.vtp --out seg
 //
 // Writes surfaces.h5 (+ .xdmf), surface_NNN.vtp per frame, reference.nii.gz,
-// template.nii.gz, overlay/*.png, summary.json, config.json, log.txt.
+// template.nii.gz, template_mesh.vtp, reference_mesh.vtp and reference_nodes.csv (the mesh on the
+// reference),
+// overlay/*.png, summary.json, config.json, log.txt.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -94,10 +96,14 @@ int main(int argc, char** argv) {
                  "Axis radii are reported against (default: the cylinder's, or fitted to the mesh)")
       ->type_name("x0,y0,z0,x1,y1,z1");
   app.add_option("--frame-ref", options.reference_frame, "Frame the reference image is built on");
-  app.add_option("--lambda", reg.lambda, "Registration regularisation weight (dimensionless)");
-  app.add_option("--grid-start", reg.grid_start, "First control grid spacing (mm; negative: voxels)");
-  app.add_option("--grid-final", reg.grid_final, "Final control grid spacing (mm; negative: voxels)");
-  app.add_flag("--no-intensity", no_intensity, "Switch the intensity dimension off");
+  app.add_option("--lambda", reg.lambda, "Frame registration regularisation weight (dimensionless)");
+  app.add_option("--grid-start", reg.grid_start, "Frame registration first control grid spacing (mm; negative: voxels)");
+  app.add_option("--grid-final", reg.grid_final, "Frame registration final control grid spacing (mm; negative: voxels)");
+  app.add_flag("--no-intensity", no_intensity, "Switch the intensity dimension off (all registrations)");
+  app.add_flag("--chain-frames", options.chain_frames,
+               "Start each frame's registration from its neighbour's (the series helper)");
+  app.add_option("--mask-margin-mm", options.mask_margin_mm,
+                 "Cylinder mode: registrations use voxels within this distance outside the wall (mm)");
   app.add_option("--template-lambda", options.template_registration.lambda,
                  "Regularisation of the template-to-reference registration");
   app.add_option("--wall-mm", options.template_image.wall_mm, "Template wall thickness (mm)");
@@ -111,10 +117,6 @@ int main(int argc, char** argv) {
   return cli::runTool(app, argc, argv, [&] {
     if (cylinder_text.empty() && template_image_path.empty())
       throw InvalidOption("--cylinder", "give --cylinder or --template-image with --template-mesh");
-    // Template registration takes the shared settings unless its own lambda was given.
-    const double template_lambda = options.template_registration.lambda;
-    options.template_registration = reg;
-    if (app.count("--template-lambda")) options.template_registration.lambda = template_lambda;
     options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
     if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);
 
@@ -155,7 +157,8 @@ int main(int argc, char** argv) {
     run.config["wall_mm"] = options.template_image.wall_mm;
     run.config["edge_mm"] = options.template_mesh.edge_mm;
     run.config["capped"] = options.template_mesh.capped;
-    run.config["template_mask_margin_mm"] = options.template_mask_margin_mm;
+    run.config["chain_frames"] = options.chain_frames;
+    run.config["mask_margin_mm"] = options.mask_margin_mm;
     run.config["overlay_slices"] = overlay_slices;
     run.config["bin_mm"] = bin_mm;
     const auto& log = run.log();
@@ -177,6 +180,8 @@ int main(int argc, char** argv) {
     writeImage(run.file("reference.nii.gz"), result.reference);
     writeImage(run.file("template.nii.gz"), result.template_image);
     writeSurface(run.file("template_mesh.vtp"), result.template_mesh);
+    writeSurface(run.file("reference_mesh.vtp"), result.reference_mesh);
+    writePointsCsv(run.file("reference_nodes.csv"), result.reference_mesh.points);
     writeSurfaceSeries(run.file("surfaces.h5"), result.surfaces);
     char name[64];
     for (std::size_t f = 0; f < result.surfaces.frameCount(); ++f) {

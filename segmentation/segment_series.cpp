@@ -44,13 +44,45 @@ LabelImage cylinderMask(const ImageGeometry& g, const Cylinder& c, double outer_
   return mask;
 }
 
+// Transforms from `reference` into every frame of `frames` (and their summaries): either
+// the series helper (each from its neighbour) or one independent registration per frame.
+SeriesRegistrationResult registerFrames(const ImageF& reference, const ImageSeries& frames,
+                                        const RegistrationOptions& options, const LabelImage* mask,
+                                        bool chain, const ProgressCallback& progress) {
+  if (chain) {
+    // The series helper registers all frames to one of them; the reference image goes in
+    // front of the frames so that it is that one.
+    ImageSeries extended;
+    extended.frames.reserve(frames.frameCount() + 1);
+    extended.frames.push_back(reference);
+    extended.frames.insert(extended.frames.end(), frames.frames.begin(), frames.frames.end());
+    extended.time_s.push_back(frames.time_s.front() - 1.0);
+    extended.time_s.insert(extended.time_s.end(), frames.time_s.begin(), frames.time_s.end());
+    SeriesRegistrationResult chained = registerSeries(extended, 0, options, mask, progress);
+    chained.transforms.erase(chained.transforms.begin());
+    chained.summaries.erase(chained.summaries.begin());
+    return chained;
+  }
+  SeriesRegistrationResult out;
+  RegistrationMasks masks;
+  masks.reference = mask;
+  const double n = static_cast<double>(frames.frameCount());
+  for (std::size_t f = 0; f < frames.frameCount(); ++f) {
+    RegistrationResult r = registerImages(reference, frames.frames[f], options, masks, nullptr,
+                                          subRange(progress, f / n, (f + 1) / n));
+    out.transforms.push_back(std::move(r.transform));
+    out.summaries.push_back(std::move(r.summary));
+  }
+  return out;
+}
+
 // Steps 2 and 3 once the reference and the template exist.
 void propagate(const ImageSeries& series, const SegmentationOptions& options,
-               const LabelImage* template_mask, SegmentationResult& result,
+               const LabelImage* mask, SegmentationResult& result,
                const ProgressCallback& progress) {
   auto start = Clock::now();
   RegistrationMasks masks;
-  masks.reference = template_mask;
+  masks.reference = mask;
   const RegistrationResult onto_reference =
       registerImages(result.template_image, result.reference, options.template_registration, masks,
                      nullptr, subRange(progress, 0.45, 0.55));
@@ -59,23 +91,15 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
   result.summary.template_registration = onto_reference.summary;
   result.summary.template_time_s = secondsSince(start);
 
-  // The series helper registers all frames to one of them; the reference image goes in
-  // front of the frames so that it is that one, and each frame starts from its
-  // neighbour's transform.
   start = Clock::now();
-  ImageSeries extended;
-  extended.frames.reserve(series.frameCount() + 1);
-  extended.frames.push_back(result.reference);
-  extended.frames.insert(extended.frames.end(), series.frames.begin(), series.frames.end());
-  extended.time_s.push_back(series.time_s.front() - 1.0);
-  extended.time_s.insert(extended.time_s.end(), series.time_s.begin(), series.time_s.end());
   const SeriesRegistrationResult to_frames =
-      registerSeries(extended, 0, options.frame_registration, nullptr, subRange(progress, 0.55, 1.0));
+      registerFrames(result.reference, series, options.frame_registration, mask,
+                     options.chain_frames, subRange(progress, 0.55, 1.0));
   result.surfaces.triangles = result.reference_mesh.cells;
   result.surfaces.time_s = series.time_s;
   for (std::size_t f = 0; f < series.frameCount(); ++f) {
-    result.surfaces.points.push_back(mapPoints(to_frames.transforms[f + 1], result.reference_mesh.points));
-    result.summary.frame_registrations.push_back(to_frames.summaries[f + 1]);
+    result.surfaces.points.push_back(mapPoints(to_frames.transforms[f], result.reference_mesh.points));
+    result.summary.frame_registrations.push_back(to_frames.summaries[f]);
   }
   result.summary.frames_time_s = secondsSince(start);
 }
@@ -95,8 +119,16 @@ std::string SegmentationOptions::validate() const {
   if (auto p = template_registration.validate(); !p.empty()) return "template registration: " + p;
   if (auto p = template_image.validate(); !p.empty()) return "template: " + p;
   if (auto p = template_mesh.validate(); !p.empty()) return "template mesh: " + p;
-  if (!(template_mask_margin_mm > 0)) return "template_mask_margin_mm must be positive";
+  if (!(mask_margin_mm > 0)) return "mask_margin_mm must be positive";
   return {};
+}
+
+RegistrationOptions SegmentationOptions::defaultFrameRegistration() {
+  RegistrationOptions o;
+  o.grid_start = -8.0;
+  o.grid_final = -4.0;
+  o.lambda = 0.1;
+  return o;
 }
 
 void requireUsableSeries(const ImageSeries& series, const std::string& subject) {
@@ -114,11 +146,13 @@ void requireUsableSeries(const ImageSeries& series, const std::string& subject) 
 }
 
 ImageF buildReferenceImage(const ImageSeries& series, int reference_frame,
-                           const RegistrationOptions& options,
-                           std::vector<RegistrationSummary>* summaries,
+                           const RegistrationOptions& options, const LabelImage* mask,
+                           bool chain_frames, std::vector<RegistrationSummary>* summaries,
                            const ProgressCallback& progress) {
   const SeriesRegistrationResult registered =
-      registerSeries(series, reference_frame, options, nullptr, subRange(progress, 0.0, 0.95));
+      chain_frames ? registerSeries(series, reference_frame, options, mask, subRange(progress, 0.0, 0.95))
+                   : registerFrames(series.frames.at(reference_frame), series, options, mask, false,
+                                    subRange(progress, 0.0, 0.95));
   const ImageGeometry& grid = series.frames.at(reference_frame).geometry;
   std::vector<double> sum(grid.voxelCount(), 0.0);
   std::vector<int> count(grid.voxelCount(), 0);
@@ -150,8 +184,11 @@ SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cyli
   requireCylinderInside(cylinder, series.geometry(), "cylinder");
   SegmentationResult result;
   auto start = Clock::now();
+  const LabelImage mask =
+      cylinderMask(series.geometry(), cylinder,
+                   cylinder.radius_mm + options.template_image.wall_mm + options.mask_margin_mm);
   result.reference = buildReferenceImage(series, options.reference_frame, options.frame_registration,
-                                         &result.summary.reference_registrations,
+                                         &mask, options.chain_frames, &result.summary.reference_registrations,
                                          subRange(progress, 0.0, 0.45));
   result.summary.reference_time_s = secondsSince(start);
   result.summary.intensities =
@@ -159,9 +196,6 @@ SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cyli
   result.template_image = makeCylinderImage(result.reference.geometry, cylinder,
                                             result.summary.intensities, options.template_image);
   result.template_mesh = makeCylinderMesh(cylinder, options.template_mesh);
-  const LabelImage mask =
-      cylinderMask(result.template_image.geometry, cylinder,
-                   cylinder.radius_mm + options.template_image.wall_mm + options.template_mask_margin_mm);
   propagate(series, options, &mask, result, progress);
   return result;
 }
@@ -179,7 +213,7 @@ SegmentationResult segmentSeries(const ImageSeries& series, const ImageF& templa
   SegmentationResult result;
   auto start = Clock::now();
   result.reference = buildReferenceImage(series, options.reference_frame, options.frame_registration,
-                                         &result.summary.reference_registrations,
+                                         nullptr, options.chain_frames, &result.summary.reference_registrations,
                                          subRange(progress, 0.0, 0.45));
   result.summary.reference_time_s = secondsSince(start);
   result.template_image = template_image;

@@ -29,16 +29,30 @@ struct SegmentationOptions {
   int reference_frame = 0;
   // Registration of each frame to the reference frame (step 1) and of the reference to
   // each frame (step 3): small, smooth motions between images of the same contrast.
-  RegistrationOptions frame_registration;
+  // Defaults (set by the constructor): control grid 8 -> 4 voxels, lambda 0.1 — on the
+  // phantom (docs/segmentation.md) a 2-voxel final grid fits the noise and the registration's
+  // default grid start (16 voxels) exceeds half the field of view.
+  RegistrationOptions frame_registration = defaultFrameRegistration();
   // Registration of the template to the reference (step 2): a synthetic image against a
   // real one, with a larger and less regular deformation (e.g. a coarctation).
+  // Defaults: the registration's own (grid 16 -> 2 voxels); the frame defaults measured
+  // worse here (docs/segmentation.md).
   RegistrationOptions template_registration;
   // The cylinder template (when the template is built here).
   TemplateOptions template_image;
   CylinderMeshOptions template_mesh;
-  // Step 2 uses only template voxels within this distance (mm) outside the wall: the
-  // template's bath is infinite, the image's is not (air, other vessels).
-  double template_mask_margin_mm = 8.0;
+  // With the cylinder template, registrations use only voxels within this distance (mm)
+  // outside the cylinder's wall: the template's bath is infinite, the image's is not (air,
+  // other vessels), and far from the wall there is only noise to fit.
+  double mask_margin_mm = 4.0;
+
+  // Steps 1 and 3: start each frame's registration from its neighbour's result (the
+  // registration's series helper) instead of from the identity. Off by default: with the
+  // registration as it stands the chained corrections drift, the error growing frame by
+  // frame (docs/segmentation.md); independent registrations do not accumulate it.
+  bool chain_frames = false;
+
+  static RegistrationOptions defaultFrameRegistration();
 
   // Empty if usable, else what is wrong (one line).
   std::string validate() const;
@@ -61,11 +75,13 @@ struct SegmentationResult {
   SegmentationSummary summary;
 };
 
-// Step 1 alone: the reference image on frame `reference_frame`'s grid. A voxel whose
+// Step 1 alone: the reference image on frame `reference_frame`'s grid (`mask`, optional, on
+// that grid too). A voxel whose
 // registered position falls outside a frame averages the frames that cover it.
 // `summaries` (optional) receives each frame's registration summary.
 ImageF buildReferenceImage(const ImageSeries& series, int reference_frame,
-                           const RegistrationOptions& options,
+                           const RegistrationOptions& options, const LabelImage* mask = nullptr,
+                           bool chain_frames = false,
                            std::vector<RegistrationSummary>* summaries = nullptr,
                            const ProgressCallback& progress = {});
 
@@ -78,7 +94,8 @@ SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cyli
                                  const ProgressCallback& progress = {});
 
 // The whole pipeline with the user's template image and lumen mesh (in that image's
-// space). Throws InvalidInput also for a non-manifold or empty mesh.
+// space); registrations use every voxel (no mask). Throws InvalidInput also for a
+// non-manifold or empty mesh.
 SegmentationResult segmentSeries(const ImageSeries& series, const ImageF& template_image,
                                  const TriangleMesh& template_mesh,
                                  const SegmentationOptions& options = {},

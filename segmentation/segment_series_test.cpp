@@ -38,7 +38,7 @@ TEST(ReferenceImage, AveragingRegisteredFramesReducesNoise) {
   phantom::MrImageOptions clean = p.options.image;
   clean.snr = 0;
   const ImageSeries truth = phantom::renderCine(*p.model, clean, 7);
-  const ImageF reference = buildReferenceImage(p.cine, 0, {});
+  const ImageF reference = buildReferenceImage(p.cine, 0, SegmentationOptions::defaultFrameRegistration());
   auto rms = [&](const ImageF& a) {
     double s = 0;
     for (std::size_t v = 0; v < a.data.size(); ++v) s += std::pow(a.data[v] - truth.frames[0].data[v], 2);
