@@ -21,8 +21,11 @@ std::string readWholeFile(const fs::path& file) {
   if (fs::is_directory(status)) throw IoError(file, "is a directory, not a file");
   std::ifstream in(file, std::ios::binary);
   if (!in) throw IoError(file, std::string("cannot open: ") + std::strerror(errno));
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) throw IoError(file, "read failed");
+  in.seekg(0, std::ios::end);
+  const auto size = static_cast<std::streamoff>(in.tellg());
+  in.seekg(0, std::ios::beg);
+  std::string bytes(size > 0 ? static_cast<std::size_t>(size) : 0, '\0');
+  if (!in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()))) throw IoError(file, "read failed");
   if (bytes.empty()) throw IoError(file, "file is empty");
   return bytes;
 }
@@ -360,7 +363,7 @@ void writeSurfaceSeries(const fs::path& h5_path, const SurfaceSeries& series) {
   });
   fs::path xdmf_path = h5_path;
   xdmf_path.replace_extension(".xdmf");
-  writeFileAtomically(xdmf_path, xdmfFor(h5_path.filename().string(), series));
+  writeFileAtomically(xdmf_path, xdmfFor(detail::xmlEscape(h5_path.filename().string()), series));
 }
 
 SurfaceSeries readSurfaceSeries(const fs::path& h5_path) {

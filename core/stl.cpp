@@ -46,6 +46,10 @@ struct VertexMerger {
 
 CellSoup parseBinary(std::string_view s, std::uint32_t n) {
   VertexMerger m;
+  m.soup.connectivity.reserve(3 * std::size_t{n});
+  m.soup.offsets.reserve(std::size_t{n} + 1);
+  m.soup.types.reserve(n);
+  m.index.reserve(n / 2 + 3);
   const auto* p = reinterpret_cast<const unsigned char*>(s.data()) + 84;
   for (std::uint32_t f = 0; f < n; ++f, p += 50) {
     std::int64_t v[3];
@@ -152,6 +156,7 @@ CellSoup parseStl(std::string_view s, const fs::path& file) {
 
 std::string formatStl(const TriangleMesh& mesh) {
   std::string out = "arteria binary STL, LPS mm";
+  out.reserve(84 + 50 * mesh.cells.size());
   out.resize(80, ' ');
   storeScalar<std::uint32_t>(out, static_cast<std::uint32_t>(mesh.cells.size()), false);
   for (const auto& c : mesh.cells) {

@@ -288,6 +288,9 @@ class LegacyReader {
       return;
     }
     const auto data = read(Scalar::Int32, size).integer;
+    out.connectivity.reserve(out.connectivity.size() + data.size());
+    out.offsets.reserve(out.offsets.size() + n);
+    out.types.reserve(out.types.size() + n);
     std::size_t at = 0;
     for (std::size_t c = 0; c < n; ++c) {
       if (at >= data.size()) fail("cell list ends after " + std::to_string(c) + " of " + std::to_string(n) + " cells");
@@ -363,6 +366,7 @@ CellSoup parseVtkLegacy(std::string_view bytes, const fs::path& file) { return L
 std::string formatVtkLegacy(const CellSoup& soup, bool poly_data) {
   const std::size_t n_cells = soup.cellCount();
   std::string out = "# vtk DataFile Version 4.2\narteria mesh\nBINARY\nDATASET ";
+  out.reserve(soup.points.size() * 24 + (n_cells + soup.connectivity.size()) * 4 + n_cells * 4 + 1024);
   out += poly_data ? "POLYDATA\n" : "UNSTRUCTURED_GRID\n";
   out += "POINTS " + std::to_string(soup.points.size()) + " double\n";
   for (const auto& p : soup.points)

@@ -385,11 +385,22 @@ std::optional<Scalar> scalarFromVtkName(const std::string& t) {
   return std::nullopt;
 }
 
+// The values of a DataArray: `integers` for integer types (exact), else `values`.
 struct Decoded {
-  std::vector<double> values;          // every type
-  std::vector<std::int64_t> integers;  // integer types, exact
+  std::vector<double> values;
+  std::vector<std::int64_t> integers;
   Scalar type{};
   int components = 1;
+
+  std::size_t size() const { return scalarIsInteger(type) ? integers.size() : values.size(); }
+  std::vector<double> real() && {
+    if (!scalarIsInteger(type)) return std::move(values);
+    std::vector<double> out(integers.size());
+    for (std::size_t i = 0; i < out.size(); ++i)
+      out[i] = type == Scalar::UInt64 ? static_cast<double>(static_cast<std::uint64_t>(integers[i]))
+                                      : static_cast<double>(integers[i]);
+    return out;
+  }
 };
 
 Decoded decodeArray(const XmlElement& el, const Context& ctx) {
@@ -418,11 +429,8 @@ Decoded decodeArray(const XmlElement& el, const Context& ctx) {
       std::int64_t i = 0;
       if (integer ? !parseNumber(token, i) : !parseNumber(token, v))
         throw IoError(ctx.file, what + ": '" + std::string(token.substr(0, 32)) + "' is not a valid " + type_name);
-      if (integer) {
-        d.integers.push_back(i);
-        v = static_cast<double>(i);
-      }
-      d.values.push_back(v);
+      if (integer) d.integers.push_back(i);
+      else d.values.push_back(v);
     }
     return d;
   }
@@ -453,11 +461,12 @@ Decoded decodeArray(const XmlElement& el, const Context& ctx) {
     throw IoError(ctx.file, what + ": " + std::to_string(bytes.size()) + " bytes is not a whole number of " + type_name);
   const std::size_t n = bytes.size() / size;
   const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
-  d.values.resize(n);
-  loadScalars(p, d.type, ctx.big_endian, n, d.values.data());
   if (integer) {
     d.integers.resize(n);
     loadScalars(p, d.type, ctx.big_endian, n, d.integers.data());
+  } else {
+    d.values.resize(n);
+    loadScalars(p, d.type, ctx.big_endian, n, d.values.data());
   }
   return d;
 }
@@ -494,6 +503,9 @@ void addCells(CellSoup& soup, const XmlElement& section, std::int64_t n, std::in
               const std::vector<std::int64_t>* types, const Context& ctx, TypeOf type_of) {
   const auto offsets = integerArray(namedArray(section, "offsets", ctx), ctx, static_cast<std::size_t>(n));
   const auto conn = integerArray(namedArray(section, "connectivity", ctx), ctx, 0, false);
+  soup.connectivity.reserve(soup.connectivity.size() + conn.size());
+  soup.offsets.reserve(soup.offsets.size() + offsets.size());
+  soup.types.reserve(soup.types.size() + offsets.size());
   std::int64_t begin = 0;
   for (std::int64_t c = 0; c < n; ++c) {
     const std::int64_t end = offsets[c];
@@ -520,17 +532,19 @@ void addDataArrays(DataArrays& target, const XmlElement* section, std::size_t tu
     std::string name = el.attributeOr("Name", "");
     if (name.empty()) name = "array_" + std::to_string(unnamed++);
     Decoded d = decodeArray(el, ctx);
-    if (d.values.size() != tuples * d.components)
-      throw IoError(ctx.file, "<" + section->name + "> array '" + name + "' has " + std::to_string(d.values.size()) +
+    if (d.size() != tuples * d.components)
+      throw IoError(ctx.file, "<" + section->name + "> array '" + name + "' has " + std::to_string(d.size()) +
                                   " values, expected " + std::to_string(tuples) + " x " + std::to_string(d.components));
     auto it = target.find(name);
     if (it == target.end()) {
       if (!first_piece) throw IoError(ctx.file, "array '" + name + "' is missing from the first piece");
-      target.emplace(name, DataArray{d.components, std::move(d.values), scalarIsInteger(d.type)});
+      const bool integer = scalarIsInteger(d.type);
+      target.emplace(name, DataArray{d.components, std::move(d).real(), integer});
     } else {
       if (it->second.components != d.components)
         throw IoError(ctx.file, "array '" + name + "' changes component count between pieces");
-      it->second.values.insert(it->second.values.end(), d.values.begin(), d.values.end());
+      const std::vector<double> more = std::move(d).real();
+      it->second.values.insert(it->second.values.end(), more.begin(), more.end());
     }
   }
 }
@@ -559,28 +573,14 @@ std::string base64(std::string_view bytes) {
   return out;
 }
 
-std::string xmlEscape(std::string_view s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 void writeArray(std::string& out, const std::string& indent, const char* type, const std::string& name,
                 int components, const std::string& bytes) {
   std::string header;
   storeScalar<std::uint64_t>(header, bytes.size(), false);
   out += indent + "<DataArray type=\"" + type + "\" Name=\"" + xmlEscape(name) + "\" NumberOfComponents=\"" +
-         std::to_string(components) + "\" format=\"binary\">\n" + indent + "  " + base64(header) + base64(bytes) +
-         "\n" + indent + "</DataArray>\n";
+         std::to_string(components) + "\" format=\"binary\">\n" + indent + "  " + base64(header);
+  out += base64(bytes);
+  out += "\n" + indent + "</DataArray>\n";
 }
 
 void writeData(std::string& out, const char* section, const DataArrays& arrays) {
@@ -629,12 +629,14 @@ CellSoup parseVtkXml(std::string_view bytes, const fs::path& file) {
       const XmlElement* points = piece.child("Points");
       const XmlElement* array = points ? points->child("DataArray") : nullptr;
       if (!array) throw IoError(file, "<Piece> has no <Points> array");
-      const Decoded d = decodeArray(*array, ctx);
-      if (d.components != 3 || d.values.size() != static_cast<std::size_t>(n_points) * 3)
-        throw IoError(file, "<Points> has " + std::to_string(d.values.size()) + " values, expected " +
+      Decoded d = decodeArray(*array, ctx);
+      const std::size_t components = d.components;
+      const std::vector<double> xyz = std::move(d).real();
+      if (components != 3 || xyz.size() != static_cast<std::size_t>(n_points) * 3)
+        throw IoError(file, "<Points> has " + std::to_string(xyz.size()) + " values, expected " +
                                 std::to_string(n_points) + " x 3");
-      for (std::int64_t p = 0; p < n_points; ++p)
-        soup.points.emplace_back(d.values[3 * p], d.values[3 * p + 1], d.values[3 * p + 2]);
+      soup.points.reserve(soup.points.size() + n_points);
+      for (std::int64_t p = 0; p < n_points; ++p) soup.points.emplace_back(xyz[3 * p], xyz[3 * p + 1], xyz[3 * p + 2]);
     }
     const std::size_t cells_before = soup.cellCount();
     if (type == "UnstructuredGrid") {
@@ -674,6 +676,10 @@ CellSoup parseVtkXml(std::string_view bytes, const fs::path& file) {
 std::string formatVtkXml(const CellSoup& soup, bool poly_data) {
   const std::size_t n_cells = soup.cellCount();
   std::string out = "<?xml version=\"1.0\"?>\n";
+  std::size_t data_bytes = soup.points.size() * 24 + soup.connectivity.size() * 8 + n_cells * 9 + 4096;
+  for (const auto* arrays : {&soup.point_data, &soup.cell_data})
+    for (const auto& [name, array] : *arrays) data_bytes += array.values.size() * 8 + 256;
+  out.reserve(data_bytes / 3 * 4 + 4096);
   const char* type = poly_data ? "PolyData" : "UnstructuredGrid";
   out += std::string("<VTKFile type=\"") + type + "\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n";
   out += std::string("  <") + type + ">\n";
