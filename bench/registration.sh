@@ -75,6 +75,7 @@ for n in $sizes; do
       out=$d/$peer
       rm -rf "$out" && mkdir -p "$out"
       case $peer in
+        none) continue ;;
         elastix-ssd | elastix-mi)
           metric=AdvancedMeanSquares
           [ $peer = elastix-mi ] && metric=AdvancedMattesMutualInformation

@@ -593,8 +593,30 @@ class LevelSolver {
         }
       });
     };
+    // Where a node's cells hold many voxels (coarser grids at full resolution), the
+    // explicit 27-block rows are far cheaper to apply than the voxel loop.
+    const bool explicit_blocks = p_.voxelCount() > 16 * nn;
+    std::vector<double> blocks;
+    if (explicit_blocks) blocks = p_.assembleBlocks();
+    auto applyBlocks = [&](const std::vector<double>& v, std::vector<double>& y) {
+      y.assign(n, 0.0);
+      tbb::parallel_for(std::size_t{0}, nn, [&](std::size_t node) {
+        double* yn = &y[node * B];
+        for (int o = 0; o < 27; ++o) {
+          const long m = p_.neighbour(node, o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1);
+          if (m < 0) continue;
+          const double* blk = &blocks[(node * 27 + o) * B * B];
+          const double* vm = &v[m * B];
+          for (int r = 0; r < B; ++r)
+            for (int c = 0; c < B; ++c) yn[r] += blk[r * B + c] * vm[c];
+        }
+      });
+    };
     auto apply = [&](const std::vector<double>& v, std::vector<double>& y) {
-      p_.applyData(v, y);
+      if (explicit_blocks)
+        applyBlocks(v, y);
+      else
+        p_.applyData(v, y);
       p_.addRegulariser(lambda, v, y);
       tbb::parallel_for(std::size_t{0}, n, [&](std::size_t i) { y[i] += epsilon * v[i]; });
     };

@@ -57,7 +57,7 @@ struct RegistrationOptions {
   double pyramid_smoothing = 0.5;
   double final_smoothing_mm = 0.0;
   LinearSolver solver = LinearSolver::Auto;
-  int direct_max_unknowns = 1000;
+  int direct_max_unknowns = 300;
   int pcg_max_iterations = 40;
   double pcg_relative_tolerance = 1e-3;
 
