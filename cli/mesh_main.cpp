@@ -35,6 +35,24 @@ nlohmann::json qualityJson(const MeshQuality& q) {
           {"negative_jacobians", q.negative_jacobians}};
 }
 
+void meshSurface(const std::filesystem::path& surface_path, int frame, SurfacePreparationOptions prep,
+         VolumeMeshOptions vol, double edge_length, const cli::CommonOptions& common);
+
+// The library names options by their struct fields; the user typed flags.
+std::string withFlagNames(std::string text) {
+  static const std::pair<const char*, const char*> names[] = {
+      {"wall_thickness_mm", "--wall-thickness"}, {"region_bounds_mm", "--region-bounds"},
+      {"size_min_mm", "--size-min"},             {"size_max_mm", "--size-max"},
+      {"size_growth", "--size-growth"},          {"edge_length_mm", "--edge-length"},
+      {"remesh_iterations", "--remesh-iterations"}, {"clip_inlet_mm", "--clip-inlet"},
+      {"clip_outlet_mm", "--clip-outlet"},       {"layers", "--layers"},
+      {"regions", "--regions"}};
+  for (const auto& [field, flag] : names)
+    for (auto at = text.find(field); at != std::string::npos; at = text.find(field, at + 1))
+      text.replace(at, std::string(field).size(), flag);
+  return text;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -69,6 +87,19 @@ int main(int argc, char** argv) {
                  "Cut the outlet at this arc length (mm from the inlet end)");
 
   return cli::runTool(app, argc, argv, [&] {
+    try {
+      meshSurface(surface_path, frame, prep, vol, edge_length, common);
+    } catch (const InvalidOption& e) {
+      throw InvalidInput("", withFlagNames(e.what()));
+    }
+  });
+}
+
+namespace {
+
+void meshSurface(const std::filesystem::path& surface_path, int frame, SurfacePreparationOptions prep,
+         VolumeMeshOptions vol, double edge_length, const cli::CommonOptions& common) {
+  {
     prep.edge_length_mm = std::isnan(edge_length) ? vol.size_min_mm : edge_length;
     prep.validate();
     vol.validate();
@@ -129,5 +160,7 @@ int main(int argc, char** argv) {
     j["outlet_arc_length_mm"] = prepared.outlet_arc_length_mm;
     j["meshing_s"] = s.seconds;
     run.finish();
-  });
+  }
 }
+
+}  // namespace

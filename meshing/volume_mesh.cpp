@@ -68,7 +68,7 @@ class GmshSession {
     for (std::size_t i = 0; i < saved.size(); ++i) std::signal(signals[i], saved[i]);
     gmsh::option::setNumber("General.Terminal", 0);
     gmsh::option::setNumber("General.AbortOnError", 2);
-    gmsh::option::setNumber("General.NumThreads", 1);  // deterministic meshes
+    gmsh::option::setNumber("General.NumThreads", 1);
     gmsh::logger::start();
   }
   ~GmshSession() {

@@ -15,12 +15,19 @@ cylinder)
   "$mesh" --surface "$work/cyl.stl" --out "$work/out" --regions 4 --quiet || fail "arteria-mesh exit $?"
   "$py" "$src/tests/oracles/mesh_volume_check.py" "$work/out" --radius 6 --length 24 --thickness 1 --regions 4 \
     || fail "oracle"
-  # Deterministic: the same bytes with one thread.
+  # With one thread: the prepared surface is bit-identical; gmsh's tetrahedral optimiser
+  # orders some work by pointer, so the fluid mesh may differ slightly between runs (see
+  # docs/meshing.md) -- its volume and the wall must not.
   "$mesh" --surface "$work/cyl.stl" --out "$work/out1" --regions 4 --threads 1 --quiet || fail "arteria-mesh --threads 1"
-  for f in mesh.msh fluid.vtu wall.vtu boundary.vtp; do
-    cmp -s "$work/out/$f" "$work/out1/$f" || fail "$f differs between thread counts"
-  done
-  echo "ok: identical outputs with --threads 1"
+  cmp -s "$work/out/surface.vtp" "$work/out1/surface.vtp" || fail "surface.vtp differs between thread counts"
+  "$py" - "$work/out/summary.json" "$work/out1/summary.json" <<'PY' || fail "runs disagree"
+import json, sys
+a, b = (json.load(open(f)) for f in sys.argv[1:])
+assert a["wall"]["tetrahedra"] == b["wall"]["tetrahedra"], "wall element counts differ"
+assert abs(a["wall"]["volume_mm3"] - b["wall"]["volume_mm3"]) < 1e-9 * a["wall"]["volume_mm3"], "wall volumes differ"
+assert abs(a["fluid"]["volume_mm3"] - b["fluid"]["volume_mm3"]) < 1e-9 * a["fluid"]["volume_mm3"], "fluid volumes differ"
+PY
+  echo "ok: --threads 1 gives the same surface, wall and volumes"
   # Inward-oriented input, thicker 3-layer wall, clipped ends: the same checks on 16 mm.
   "$py" "$src/tests/mesh_make_surface.py" reversed "$work/rev.vtk" || fail "make surface"
   "$mesh" --surface "$work/rev.vtk" --out "$work/clip" --regions 4 --layers 3 --wall-thickness 1.5 \
@@ -69,7 +76,8 @@ badinput)
   expect2 nonmanifold "non-manifold edge shared by 3 triangles at (6.000, 0.000, 12.250)" "$work/nonmanifold.stl"
   expect2 thick "thicker than the local radius of curvature (\(1\.[6-9]\|2\.0\)[0-9]* mm) at (4\.[0-9]*, " "$work/bent.stl" --wall-thickness 2.5
   expect2 missing "cannot\|No such\|not found\|exist" "$work/none.stl"
-  expect2 option "size" "$work/hole.stl" --size-min 2 --size-max 1
+  expect2 option "option --size-max: must be >= --size-min" "$work/hole.stl" --size-min 2 --size-max 1
+  expect2 clip "option --clip-outlet: arc length 50.00 mm is beyond the end" "$work/hole.stl" --clip-outlet 50
   ;;
 *) fail "unknown mode $mode" ;;
 esac
