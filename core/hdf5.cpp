@@ -78,9 +78,19 @@ void writeDataset(const fs::path& path, long long id, const std::string& name,
                             : H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
                H5Sclose);
   if (!space.valid()) fail(path, "cannot create dataspace for '" + name + "'");
-  Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
-  H5Pset_create_intermediate_group(lcpl.get(), 1);
-  Handle set(H5Dcreate2(file, name.c_str(), type, space.get(), lcpl.get(), H5P_DEFAULT, H5P_DEFAULT),
+  // No modification times in the object headers: same data, same file bytes. So the groups
+  // along the path are created here rather than by HDF5's intermediate-group option.
+  Handle gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
+  H5Pset_obj_track_times(gcpl.get(), false);
+  for (std::size_t slash = name.find('/', 1); slash != std::string::npos; slash = name.find('/', slash + 1)) {
+    const std::string group = name.substr(0, slash);
+    if (H5Lexists(file, group.c_str(), H5P_DEFAULT) > 0) continue;
+    Handle g(H5Gcreate2(file, group.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose);
+    if (!g.valid()) fail(path, "cannot create group '" + group + "'");
+  }
+  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  H5Pset_obj_track_times(dcpl.get(), false);
+  Handle set(H5Dcreate2(file, name.c_str(), type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
              H5Dclose);
   if (!set.valid()) fail(path, "cannot create dataset '" + name + "'");
   std::size_t count = 1;
@@ -151,7 +161,11 @@ H5File::H5File(const fs::path& path, Mode mode) : path_(path) {
   silenceHdf5();
   const std::string name = path.string();
   if (mode == Mode::Create) {
-    id_ = H5Fcreate(name.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    // The root group without modification times either (see writeDataset).
+    const hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
+    H5Pset_obj_track_times(fcpl, false);
+    id_ = H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
+    H5Pclose(fcpl);
     if (id_ < 0) fail(path, "cannot create HDF5 file");
     return;
   }

@@ -1,6 +1,7 @@
 #include "core/hdf5.hpp"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -68,6 +69,25 @@ TEST(H5File, ReadWriteReplacesDatasetsAndAttributes) {
   EXPECT_EQ(file.attributeDouble("k"), 2.0);
   H5File moved(std::move(file));
   EXPECT_TRUE(moved.has("x"));
+}
+
+TEST(H5File, SameDataGivesTheSameBytes) {
+  const auto dir = testDir();
+  const double v[3] = {1, 2, 3};
+  auto write = [&](const fs::path& file) {
+    H5File f(file, H5File::Mode::Create);
+    f.write("a/b/v", {3}, v);
+    f.write("w", {1, 3}, v);
+    f.setAttribute("note", "same");
+  };
+  write(dir / "first.h5");
+  sleep(1);  // HDF5's object timestamps have one-second resolution
+  write(dir / "second.h5");
+  auto bytes = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  EXPECT_EQ(bytes(dir / "first.h5"), bytes(dir / "second.h5"));
 }
 
 TEST(H5File, WorksWithAtomicWriting) {
