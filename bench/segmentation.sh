@@ -12,33 +12,47 @@ here=$(cd "$(dirname "$0")" && pwd)
 py=/usr/bin/python3
 rm -rf "$work"; mkdir -p "$work"
 
-run_case() {  # name preset config cylinder
+run_case() {  # name preset config cylinder [segment args...]
   local name=$1 preset=$2 config=$3 cylinder=$4
+  shift 4
   echo "$config" > "$work/$name.json"
   "$bin/arteria-phantom" --out "$work/$name/phantom" --preset "$preset" --config "$work/$name.json" --quiet
   /usr/bin/time -f "%e %M" -o "$work/$name/time.txt" \
     "$bin/arteria-segment" --series "$work/$name/phantom/cine.nii.gz" --cylinder "$cylinder" \
-    --out "$work/$name/seg" --threads 2 --quiet
+    --out "$work/$name/seg" --threads 2 --quiet "$@"
   "$py" "$here/../tests/segment_accuracy.py" --phantom "$work/$name/phantom" --seg "$work/$name/seg" \
     > "$work/$name/accuracy.json" || true
 }
 
 run_case A small '{"image": {"size": [56, 56, 32], "frames": 16}}' 0,0,-42,0,0,42,9.25
-run_case B seed '{"image": {"frames": 60, "frame_interval_s": 0.01}}' 0,0,-110,0,0,110,9.25
+run_case B seed '{"image": {"frames": 60, "frame_interval_s": 0.01}}' 0,0,-110,0,0,110,9.25 \
+  --grid-start 20 --grid-final 10 --template-grid-start 20 --template-grid-final 10
 
 # Peer on A: elastix registers every frame (moving) to the reference (fixed); transformix
 # carries the reference mesh nodes, which is the direction of CONVENTIONS.md.
 peer=$work/A/elastix; mkdir -p "$peer"
 cat > "$peer/bspline.txt" <<'P'
-(FixedInternalImagePixelType "float") (MovingInternalImagePixelType "float")
+(FixedInternalImagePixelType "float")
+(MovingInternalImagePixelType "float")
 (Registration "MultiMetricMultiResolutionRegistration")
-(Metric "AdvancedMeanSquares" "TransformBendingEnergyPenalty") (Metric0Weight 1.0) (Metric1Weight 0.01)
-(Transform "BSplineTransform") (FinalGridSpacingInVoxels 4) (NumberOfResolutions 2)
-(Optimizer "AdaptiveStochasticGradientDescent") (MaximumNumberOfIterations 200)
-(ImageSampler "RandomCoordinate") (NumberOfSpatialSamples 4000) (NewSamplesEveryIteration "true")
-(Interpolator "BSplineInterpolator") (ResampleInterpolator "FinalBSplineInterpolator")
-(FixedImagePyramid "FixedSmoothingImagePyramid") (MovingImagePyramid "MovingSmoothingImagePyramid")
-(Resampler "DefaultResampler") (WriteResultImage "false") (HowToCombineTransforms "Compose")
+(Metric "AdvancedMeanSquares" "TransformBendingEnergyPenalty")
+(Metric0Weight 1.0)
+(Metric1Weight 0.01)
+(Transform "BSplineTransform")
+(FinalGridSpacingInVoxels 4)
+(NumberOfResolutions 2)
+(Optimizer "AdaptiveStochasticGradientDescent")
+(MaximumNumberOfIterations 200)
+(ImageSampler "RandomCoordinate")
+(NumberOfSpatialSamples 4000)
+(NewSamplesEveryIteration "true")
+(Interpolator "BSplineInterpolator")
+(ResampleInterpolator "FinalBSplineInterpolator")
+(FixedImagePyramid "FixedSmoothingImagePyramid")
+(MovingImagePyramid "MovingSmoothingImagePyramid")
+(Resampler "DefaultResampler")
+(WriteResultImage "false")
+(HowToCombineTransforms "Compose")
 P
 "$py" - "$work/A" <<'PY'
 import sys, nibabel, numpy as np

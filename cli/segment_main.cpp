@@ -102,10 +102,17 @@ int main(int argc, char** argv) {
   app.add_flag("--no-intensity", no_intensity, "Switch the intensity dimension off (all registrations)");
   app.add_flag("--chain-frames", options.chain_frames,
                "Start each frame's registration from its neighbour's (the series helper)");
+  bool template_full = false;
+  app.add_flag("--template-full-motion", template_full,
+               "Cylinder mode: keep the template step's axial motion too (default: radial only)");
   app.add_option("--mask-margin-mm", options.mask_margin_mm,
                  "Cylinder mode: registrations use voxels within this distance outside the wall (mm)");
   app.add_option("--template-lambda", options.template_registration.lambda,
                  "Regularisation of the template-to-reference registration");
+  app.add_option("--template-grid-start", options.template_registration.grid_start,
+                 "Template registration first control grid spacing (mm; negative: voxels)");
+  app.add_option("--template-grid-final", options.template_registration.grid_final,
+                 "Template registration final control grid spacing (mm; negative: voxels)");
   app.add_option("--wall-mm", options.template_image.wall_mm, "Template wall thickness (mm)");
   app.add_option("--edge-mm", options.template_mesh.edge_mm, "Template mesh edge length (mm)");
   app.add_flag("--capped", options.template_mesh.capped, "Close the cylinder mesh at its ends");
@@ -118,6 +125,7 @@ int main(int argc, char** argv) {
     if (cylinder_text.empty() && template_image_path.empty())
       throw InvalidOption("--cylinder", "give --cylinder or --template-image with --template-mesh");
     options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
+    options.template_radial_only = !template_full;
     if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);
 
     // Every input is read and checked before DIR is touched.
@@ -158,6 +166,7 @@ int main(int argc, char** argv) {
     run.config["edge_mm"] = options.template_mesh.edge_mm;
     run.config["capped"] = options.template_mesh.capped;
     run.config["chain_frames"] = options.chain_frames;
+    run.config["template_radial_only"] = options.template_radial_only;
     run.config["mask_margin_mm"] = options.mask_margin_mm;
     run.config["overlay_slices"] = overlay_slices;
     run.config["bin_mm"] = bin_mm;

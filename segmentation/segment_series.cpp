@@ -78,7 +78,7 @@ SeriesRegistrationResult registerFrames(const ImageF& reference, const ImageSeri
 
 // Steps 2 and 3 once the reference and the template exist.
 void propagate(const ImageSeries& series, const SegmentationOptions& options,
-               const LabelImage* mask, SegmentationResult& result,
+               const LabelImage* mask, const Cylinder* radial_about, SegmentationResult& result,
                const ProgressCallback& progress) {
   auto start = Clock::now();
   RegistrationMasks masks;
@@ -88,6 +88,15 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
                      nullptr, subRange(progress, 0.45, 0.55));
   result.reference_mesh = result.template_mesh;
   result.reference_mesh.points = mapPoints(onto_reference.transform, result.template_mesh.points);
+  if (radial_about)
+    for (std::size_t n = 0; n < result.template_mesh.points.size(); ++n) {
+      const Vec3& x = result.template_mesh.points[n];
+      const Vec3 a = radial_about->axis(), d = x - radial_about->start_mm;
+      const Vec3 radial = d - d.dot(a) * a;
+      if (radial.norm() < 1e-9) continue;  // a cap centre on the axis keeps its motion
+      const Vec3 e = radial.normalized();
+      result.reference_mesh.points[n] = x + (result.reference_mesh.points[n] - x).dot(e) * e;
+    }
   result.summary.template_registration = onto_reference.summary;
   result.summary.template_time_s = secondsSince(start);
 
@@ -196,7 +205,8 @@ SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cyli
   result.template_image = makeCylinderImage(result.reference.geometry, cylinder,
                                             result.summary.intensities, options.template_image);
   result.template_mesh = makeCylinderMesh(cylinder, options.template_mesh);
-  propagate(series, options, &mask, result, progress);
+  propagate(series, options, &mask, options.template_radial_only ? &cylinder : nullptr, result,
+            progress);
   return result;
 }
 
@@ -218,7 +228,7 @@ SegmentationResult segmentSeries(const ImageSeries& series, const ImageF& templa
   result.summary.reference_time_s = secondsSince(start);
   result.template_image = template_image;
   result.template_mesh = template_mesh;
-  propagate(series, options, nullptr, result, progress);
+  propagate(series, options, nullptr, nullptr, result, progress);
   return result;
 }
 

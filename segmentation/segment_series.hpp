@@ -52,6 +52,13 @@ struct SegmentationOptions {
   // frame (docs/segmentation.md); independent registrations do not accumulate it.
   bool chain_frames = false;
 
+  // Cylinder mode, step 2: keep only the radial component (about the cylinder's axis) of
+  // each node's displacement. A straight tube gives the registration nothing to hold the
+  // mesh along its axis (the aperture problem), and on the phantom the template step slides
+  // and compresses the mesh ~30 mm along the tube (docs/segmentation.md); the radial part is
+  // the shape information.
+  bool template_radial_only = true;
+
   static RegistrationOptions defaultFrameRegistration();
 
   // Empty if usable, else what is wrong (one line).
