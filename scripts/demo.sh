@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# The main job, end to end on data the project generates: a synthetic cine MR phantom of a
+# silicone tube with known stiffness → registration-based segmentation into one surface per
+# frame → ROUKF estimation of the stiffness of each wall region, compared with the truth
+# (and with the phantom's simulated pressure-volume test, the seed's reference method).
+#   scripts/demo.sh [OUT_DIR]        (default: out/demo; replaced if it exists)
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+"$root/scripts/setup.sh"
+bin=${ARTERIA_BUILD_DIR:-$root/build}/bin
+out=${1:-$root/out/demo}
+py=/usr/bin/python3
+rm -rf "$out"
+mkdir -p "$out"
+
+echo "== 1/4 phantom: synthetic cine MR with ground truth"
+"$bin/arteria-phantom" --out "$out/phantom"
+
+echo "== 2/4 pressure-volume reference test (seed eq. 9)"
+read -r pv_length pv_h pv_nu < <($py -c "import json,sys; p=json.load(open(sys.argv[1]))['pv_test']; print(p['length_mm'], p['thickness_mm'], p['poisson'])" "$out/phantom/truth.json")
+"$bin/arteria-pvtest" --data "$out/phantom/pv_test.csv" --length "$pv_length" --thickness "$pv_h" \
+  --poisson "$pv_nu" --out "$out/pvtest"
+
+echo "== 3/4 segmentation: template cylinder registered through every frame"
+"$bin/arteria-segment" --series "$out/phantom/cine.nii.gz" --cylinder 0,0,-42,0,0,42,9.25 \
+  --out "$out/segment"
+
+echo "== 4/4 estimation: ROUKF over the wall model, one region file from the phantom's regions"
+# Wall regions as the phantom defines them (axial extents along its straight axis).
+$py - "$out/phantom/truth.json" "$out/segment/surfaces.h5" "$out/regions.csv" <<'PY'
+import json, sys
+import h5py
+truth = json.load(open(sys.argv[1]))
+half = truth["options"]["tube"]["length_mm"] / 2
+with h5py.File(sys.argv[2], "r") as f:
+    z = f["points"][0, :, 2]
+regions = truth["regions"]
+with open(sys.argv[3], "w") as out:
+    out.write("region\n")
+    for zi in z:
+        s = zi + half  # arc length from the inlet: the tube's midpoint is at the origin
+        k = next((r["index"] for r in regions if r["start_mm"] <= s < r["end_mm"]),
+                 0 if s < regions[0]["start_mm"] else regions[-1]["index"])
+        out.write(f"{k + 1}\n")
+PY
+"$bin/arteria-estimate" --surfaces "$out/segment/surfaces.h5" --pressure "$out/phantom/pressure.csv" \
+  --region-file "$out/regions.csv" --model wall --out "$out/estimate"
+
+$py - "$out" <<'PY'
+import json, os, sys
+out = sys.argv[1]
+truth = json.load(open(os.path.join(out, "phantom", "truth.json")))["regions"]
+est = json.load(open(os.path.join(out, "estimate", "summary.json")))["regions"]
+print("\nregion   E estimated [MPa]   2-sd band [MPa]     E true [MPa]   error")
+for r, t in zip(est, truth):
+    lo, hi = r["E_2sd_band_MPa"]
+    print(f"{r['region']:6d}   {r['E_MPa']:17.3f}   [{lo:6.3f}, {hi:6.3f}]   {t['E_MPa']:12.3f}   {100 * (r['E_MPa'] / t['E_MPa'] - 1):+5.1f}%")
+print(f"\nresults in {out}: segment/overlay/*.png, estimate/estimation.png, pvtest/")
+PY
