@@ -23,7 +23,8 @@
 namespace arteria {
 
 enum class LinearSolver {
-  Auto,      // CHOLMOD while the level has at most `direct_max_unknowns`, PCG above
+  Auto,      // CHOLMOD while the level has at most `direct_max_unknowns` (default 0:
+             // never; with reference BLAS PCG won at every size measured), PCG above
   Cholmod,   // supernodal Cholesky, symbolic factorisation reused within a level
   Pcg,       // conjugate gradients with a node-block Jacobi preconditioner, matrix-free
 };
@@ -57,7 +58,7 @@ struct RegistrationOptions {
   double pyramid_smoothing = 0.5;
   double final_smoothing_mm = 0.0;
   LinearSolver solver = LinearSolver::Auto;
-  int direct_max_unknowns = 300;
+  int direct_max_unknowns = 0;
   int pcg_max_iterations = 40;
   double pcg_relative_tolerance = 1e-3;
 
