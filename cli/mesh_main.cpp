@@ -6,6 +6,9 @@
 //
 // Writes mesh.msh (MSH 4.1), fluid.vtu, wall.vtu, boundary.vtp, surface.vtp (the prepared
 // interface), mesh.h5, config.json, summary.json (quality report), log.txt. docs/meshing.md.
+#include <sys/personality.h>
+#include <unistd.h>
+
 #include <cmath>
 
 #include "cli/app.hpp"
@@ -56,6 +59,13 @@ std::string withFlagNames(std::string text) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // gmsh 4.8's tetrahedral optimiser breaks ties by memory address, so with address-space
+  // randomisation the fluid mesh can differ from run to run (docs/meshing.md). Re-running
+  // this process once without randomisation makes the same inputs give the same mesh.
+  if (const int persona = personality(0xffffffff);
+      persona != -1 && !(persona & ADDR_NO_RANDOMIZE) &&
+      personality(static_cast<unsigned long>(persona) | ADDR_NO_RANDOMIZE) != -1)
+    execv("/proc/self/exe", argv);  // returns only on failure: then go on as we are
   CLI::App app{"Fluid and wall volume meshes (gmsh) from a segmented vessel surface.\n"
                "Example: arteria-mesh --surface seg/surfaces.h5 --frame 0 --out mesh --regions 10",
                "arteria-mesh"};
