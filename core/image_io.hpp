@@ -55,9 +55,10 @@ ImageSeries readSeries(const std::filesystem::path& path, ImageFileInfo* info = 
 struct ImageWriteOptions {
   PixelType pixel_type = PixelType::Float32;  // values rounded and clamped for integer types
   bool compress = true;                       // MetaImage: zlib (NIfTI: by .gz suffix)
-  // zlib level for .nii.gz and compressed MetaImage: 1 (fast) .. 9 (small). 6 is the zlib
-  // and gzip default (ITK writes with it); nibabel uses 1.
-  int compression_level = 6;
+  // zlib level for .nii.gz and compressed MetaImage: 1 (fast) .. 9 (small). 1, as nibabel:
+  // on a 256×256×128×20 int16 series level 6 (zlib's and ITK's default) made the file only
+  // 2% smaller for 3× the write time (bench/image_io.sh).
+  int compression_level = 1;
   // 1 or 2. NIfTI-1 switches to NIfTI-2 by itself when a size exceeds 32767.
   int nifti_version = 1;
   // sform_code = qform_code on write: 1 NIFTI_XFORM_SCANNER_ANAT or 2 NIFTI_XFORM_ALIGNED_ANAT.
