@@ -4,7 +4,7 @@
 # (> 1 means arteria is faster).
 #   bench/image_io.sh                 BENCH_BUILD_DIR (default build), BENCH_TMP (default /tmp)
 # nibabel reads with nib.load(f).get_fdata() (float64) and writes with nib.save (its gzip
-# level is 1); arteria reads into float32 and writes int16 at zlib level 6 (its default) and 1.
+# level is 1); arteria reads into float32 and writes int16 at zlib level 6 and 1 (its default).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${BENCH_BUILD_DIR:-$root/build}
@@ -59,5 +59,5 @@ echo "  seconds as wall / CPU; ratio = nibabel / arteria (CPU ratio in brackets)
 row() { awk -v l="$1" -v nw="$2" -v nc="$3" -v aw="$4" -v ac="$5" -v what="$6" 'BEGIN {
   printf "  %-6s nibabel %6.2f / %6.2f s   arteria %6.2f / %6.2f s %-22s ratio %.2f [%.2f]\n", l, nw, nc, aw, ac, what, nw / aw, nc / ac }'; }
 row read: "$nib_read" "$nib_read_cpu" "$art_read" "$art_read_cpu" "(float32)"
-row write: "$nib_write" "$nib_write_cpu" "$art_write6" "$art_write6_cpu" "(level 6, default)"
-row write: "$nib_write" "$nib_write_cpu" "$art_write1" "$art_write1_cpu" "(level 1, as nibabel)"
+row write: "$nib_write" "$nib_write_cpu" "$art_write6" "$art_write6_cpu" "(level 6)"
+row write: "$nib_write" "$nib_write_cpu" "$art_write1" "$art_write1_cpu" "(level 1, default, as nibabel)"
