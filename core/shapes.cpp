@@ -1,5 +1,6 @@
 #include "core/shapes.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <cmath>
 #include <numbers>
@@ -79,6 +80,17 @@ TriangleMesh makeSphere(const Vec3& centre, double radius_mm, int rings, int seg
   for (int s = 0; s < segments; ++s)
     m.cells.push_back({south, node(rings - 1, s + 1), node(rings - 1, s)});
   return m;
+}
+
+PrincipalAxis principalAxis(const std::vector<Vec3>& points_mm) {
+  if (points_mm.size() < 3) throw InvalidInput("axis", "needs at least 3 points");
+  Vec3 centroid = Vec3::Zero();
+  for (const auto& p : points_mm) centroid += p;
+  centroid /= static_cast<double>(points_mm.size());
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (const auto& p : points_mm) scatter += (p - centroid) * (p - centroid).transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter);
+  return {centroid, eig.eigenvectors().col(2)};
 }
 
 }  // namespace arteria

@@ -16,4 +16,13 @@ TriangleMesh makeTube(const Vec3& p0, const Vec3& p1, double radius_mm, int segm
 // `segments` longitudes.
 TriangleMesh makeSphere(const Vec3& centre, double radius_mm, int rings, int segments);
 
+// The centroid and the unit direction of largest spread (PCA) of a point cloud (LPS mm):
+// the best-fit straight axis of a tube-like cloud. The direction's sign is Eigen's; callers
+// that need a canonical sign choose it. Throws InvalidInput for fewer than 3 points.
+struct PrincipalAxis {
+  Vec3 centroid = Vec3::Zero();
+  Vec3 direction = Vec3::UnitZ();
+};
+PrincipalAxis principalAxis(const std::vector<Vec3>& points_mm);
+
 }  // namespace arteria

@@ -1,11 +1,11 @@
 #include "fsi/tube_wall_model.hpp"
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 
 #include "core/error.hpp"
+#include "core/shapes.hpp"
 #include "distance/surface_distance.hpp"
 
 namespace arteria::fsi {
@@ -15,18 +15,12 @@ constexpr double kPaPerMmHg = 133.322387415;
 }
 
 Axis fitAxis(const std::vector<Vec3>& points_mm) {
-  if (points_mm.size() < 3) throw InvalidInput("axis", "needs at least 3 points");
-  Vec3 centroid = Vec3::Zero();
-  for (const auto& p : points_mm) centroid += p;
-  centroid /= static_cast<double>(points_mm.size());
-  Mat3 scatter = Mat3::Zero();
-  for (const auto& p : points_mm) scatter += (p - centroid) * (p - centroid).transpose();
-  const Eigen::SelfAdjointEigenSolver<Mat3> eig(scatter);
-  Vec3 direction = eig.eigenvectors().col(2).normalized();
+  const PrincipalAxis fit = principalAxis(points_mm);
+  Vec3 direction = fit.direction.normalized();
   Eigen::Index largest;
   direction.cwiseAbs().maxCoeff(&largest);
   if (direction[largest] < 0) direction = -direction;
-  return {centroid, direction};
+  return {fit.centroid, direction};
 }
 
 std::string TubeWallOptions::validate() const {

@@ -1,12 +1,12 @@
 #include "segmentation/segment_series.hpp"
 
 #include <Eigen/Geometry>
-#include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
 #include <limits>
 
 #include "core/error.hpp"
+#include "core/shapes.hpp"
 #include "segmentation/surface_check.hpp"
 
 namespace arteria::segmentation {
@@ -234,13 +234,9 @@ SegmentationResult segmentSeries(const ImageSeries& series, const ImageF& templa
 
 Cylinder fitAxis(const std::vector<Vec3>& points_mm) {
   if (points_mm.size() < 3) throw InvalidInput("mesh", "too few nodes to fit an axis");
-  Vec3 mean = Vec3::Zero();
-  for (const Vec3& p : points_mm) mean += p;
-  mean /= static_cast<double>(points_mm.size());
-  Mat3 scatter = Mat3::Zero();
-  for (const Vec3& p : points_mm) scatter += (p - mean) * (p - mean).transpose();
-  const Eigen::SelfAdjointEigenSolver<Mat3> eigen(scatter);
-  const Vec3 axis = eigen.eigenvectors().col(2);
+  const PrincipalAxis fit = principalAxis(points_mm);
+  const Vec3& mean = fit.centroid;
+  const Vec3& axis = fit.direction;
   double lo = std::numeric_limits<double>::infinity(), hi = -lo;
   for (const Vec3& p : points_mm) {
     const double t = (p - mean).dot(axis);
