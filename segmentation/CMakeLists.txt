@@ -6,8 +6,9 @@ foreach(component core imgproc imgcodecs)
 endforeach()
 
 add_library(arteria_segmentation
-  cylinder_template.cpp surface_check.cpp radius_profile.cpp overlay.cpp segment_series.cpp)
-target_link_libraries(arteria_segmentation PUBLIC arteria_core arteria_registration
+  cylinder_template.cpp surface_check.cpp radius_profile.cpp overlay.cpp surface_refine.cpp
+  segment_series.cpp)
+target_link_libraries(arteria_segmentation PUBLIC arteria_core arteria_registration arteria_distance
   PRIVATE ${ARTERIA_OPENCV_core} ${ARTERIA_OPENCV_imgproc} ${ARTERIA_OPENCV_imgcodecs})
 # SYSTEM: OpenCV 4.6's headers warn under C++20 (enum arithmetic); not ours to fix.
 target_include_directories(arteria_segmentation SYSTEM PRIVATE ${ARTERIA_OPENCV_INCLUDE_DIR})

@@ -1,0 +1,258 @@
+#include "segmentation/surface_refine.hpp"
+
+#include <Eigen/Dense>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+
+#include "core/error.hpp"
+#include "distance/mesh_distance.hpp"
+
+namespace arteria::segmentation {
+
+namespace {
+
+double phi(double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }
+
+// Cells of side `cell` (mm) holding indices of points: neighbours within `cell` of a point
+// are in the 27 cells around it. Built sequentially, so iteration order is fixed.
+class PointHash {
+ public:
+  PointHash(const std::vector<Vec3>& points, double cell) : cell_(cell) {
+    for (std::size_t i = 0; i < points.size(); ++i) cells_[key(points[i])].push_back(static_cast<int>(i));
+  }
+  template <class F>
+  void forNear(const Vec3& p, F&& f) const {
+    const std::array<long, 3> c = cellOf(p);
+    for (long dz = -1; dz <= 1; ++dz)
+      for (long dy = -1; dy <= 1; ++dy)
+        for (long dx = -1; dx <= 1; ++dx) {
+          auto it = cells_.find(pack({c[0] + dx, c[1] + dy, c[2] + dz}));
+          if (it != cells_.end())
+            for (int i : it->second) f(i);
+        }
+  }
+
+ private:
+  std::array<long, 3> cellOf(const Vec3& p) const {
+    return {static_cast<long>(std::floor(p[0] / cell_)), static_cast<long>(std::floor(p[1] / cell_)),
+            static_cast<long>(std::floor(p[2] / cell_))};
+  }
+  static long pack(const std::array<long, 3>& c) {
+    return ((c[0] & 0x1FFFFF) << 42) | ((c[1] & 0x1FFFFF) << 21) | (c[2] & 0x1FFFFF);
+  }
+  long key(const Vec3& p) const { return pack(cellOf(p)); }
+  double cell_;
+  std::unordered_map<long, std::vector<int>> cells_;
+};
+
+struct Sample {
+  double d, value;
+};
+
+struct VertexFit {
+  bool ok = false;
+  double offset = 0;
+};
+
+constexpr double kStep = 0.05;  // offset search step (mm); band widths are multiples of it
+
+// Offset of the lumen edge for one vertex's samples (variable projection: for each trial
+// offset and dark-band width the levels L, W, B are a linear least-squares problem).
+// The dark band beyond the lumen edge is the wall plus whatever dark tissue lies on it (the
+// phantom's collar and strap; fat, a stent): its width is searched too, from half the wall
+// to the wall plus `extra_dark_mm`, so that the band's far edge does not pull the lumen edge.
+VertexFit fitVertex(const std::vector<Sample>& s, double sigma, const SurfaceRefineOptions& o) {
+  VertexFit out;
+  if (s.size() < 8) return out;
+  const int n = static_cast<int>(std::ceil(o.max_offset_mm / kStep));
+  const int w_lo = static_cast<int>(std::lround(0.5 * o.wall_mm / kStep));
+  const int w_hi = static_cast<int>(std::lround((o.wall_mm + o.extra_dark_mm) / kStep));
+  const int w_step = 5;  // 0.25 mm
+  // edge[m][i] = Φ((d_i − m·step)/σ) for every edge position m the search visits.
+  const int m_lo = -n, m_hi = n + w_hi;
+  const std::size_t ns = s.size();
+  std::vector<double> edge(static_cast<std::size_t>(m_hi - m_lo + 1) * ns);
+  for (int m = m_lo; m <= m_hi; ++m)
+    for (std::size_t i = 0; i < ns; ++i)
+      edge[(m - m_lo) * ns + i] = phi((s[i].d - m * kStep) / sigma);
+  // The normal equations need, per edge position m, Σa, Σa², Σy·a (a = edge[m]), and per
+  // pair of edges only Σa_k·a_{k+w}: everything else is a sum of those.
+  const std::size_t nm = static_cast<std::size_t>(m_hi - m_lo + 1);
+  std::vector<double> sa(nm, 0.0), saa(nm, 0.0), sya(nm, 0.0);
+  double sy = 0, yy = 0;
+  for (const Sample& x : s) sy += x.value, yy += x.value * x.value;
+  for (std::size_t m = 0; m < nm; ++m)
+    for (std::size_t i = 0; i < ns; ++i) {
+      const double e = edge[m * ns + i];
+      sa[m] += e, saa[m] += e * e, sya[m] += e * s[i].value;
+    }
+  std::vector<double> rss(2 * n + 1, INFINITY);
+  double best = INFINITY;
+  int best_k = 0;
+  for (int k = -n; k <= n; ++k) {
+    const std::size_t ka = static_cast<std::size_t>(k - m_lo);
+    const double* a = &edge[ka * ns];
+    for (int w = w_lo; w <= w_hi; w += w_step) {
+      const std::size_t kc = ka + static_cast<std::size_t>(w);
+      const double* c = &edge[kc * ns];
+      double sac = 0;
+      for (std::size_t i = 0; i < ns; ++i) sac += a[i] * c[i];
+      // Rows (1 − a, a − c, c) for lumen, dark band, outer tissue.
+      Eigen::Matrix3d A;
+      A(0, 0) = ns - 2 * sa[ka] + saa[ka];
+      A(0, 1) = A(1, 0) = sa[ka] - sa[kc] - saa[ka] + sac;
+      A(0, 2) = A(2, 0) = sa[kc] - sac;
+      A(1, 1) = saa[ka] - 2 * sac + saa[kc];
+      A(1, 2) = A(2, 1) = sac - saa[kc];
+      A(2, 2) = saa[kc];
+      // A small ridge keeps the system solvable when one tissue is barely seen (no voxel
+      // beyond the band, say).
+      A.diagonal().array() += 1e-6;
+      const Eigen::Vector3d b(sy - sya[ka], sya[ka] - sya[kc], sya[kc]);
+      const Eigen::Vector3d lev = A.ldlt().solve(b);
+      if (!(lev[0] > lev[1])) continue;  // the lumen is the bright side
+      rss[k + n] = std::min(rss[k + n], std::max(0.0, yy - lev.dot(b)));
+    }
+    if (rss[k + n] < best) best = rss[k + n], best_k = k;
+  }
+  // No bright-lumen fit, or a minimum at the edge of the search range: no edge located.
+  if (!std::isfinite(best) || best_k == -n || best_k == n) return out;
+  double offset = best_k * kStep;
+  // Parabola through the best grid point and its neighbours: sub-step offset.
+  const double l = rss[best_k + n - 1], c = rss[best_k + n], r = rss[best_k + n + 1];
+  if (std::isfinite(l) && std::isfinite(r) && l - 2 * c + r > 0)
+    offset += 0.5 * kStep * (l - r) / (l - 2 * c + r);
+  out.ok = true;
+  out.offset = offset;
+  return out;
+}
+
+}  // namespace
+
+std::string SurfaceRefineOptions::validate() const {
+  if (!(wall_mm > 0)) return "refinement wall thickness must be positive";
+  if (!(inner_mm > 0) || !(outer_mm > 0)) return "refinement window must be positive on both sides";
+  if (!(patch_mm > 0)) return "refinement patch radius must be positive";
+  if (!(max_offset_mm > 0)) return "refinement search range must be positive";
+  if (!(smoothing_mm >= 0)) return "refinement smoothing must be non-negative";
+  if (iterations < 0) return "refinement iterations must be non-negative";
+  return {};
+}
+
+std::vector<Vec3> vertexNormals(const TriangleMesh& mesh) {
+  std::vector<Vec3> n(mesh.points.size(), Vec3::Zero());
+  for (const auto& t : mesh.cells) {
+    const Vec3 a = mesh.points[t[0]], b = mesh.points[t[1]], c = mesh.points[t[2]];
+    const Vec3 area_normal = 0.5 * (b - a).cross(c - a);  // |.| = area
+    for (int k = 0; k < 3; ++k) n[t[k]] += area_normal;
+  }
+  for (Vec3& v : n)
+    if (v.norm() > 0) v.normalize();
+  return n;
+}
+
+std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
+                                const SurfaceRefineOptions& o, SurfaceRefineSummary* summary) {
+  if (auto p = o.validate(); !p.empty()) throw InvalidOption("refinement", p);
+  if (image.components != 1) throw InvalidInput("image", "refinement needs a scalar image");
+  const ImageGeometry& g = image.geometry;
+  TriangleMesh current = mesh;
+  const std::size_t nv = mesh.points.size();
+  std::vector<double> total(nv, 0.0);
+  std::vector<char> fitted_any(nv, 0);
+  // Voxel axes in physical space, scaled by the spacing: the box a voxel averages over.
+  std::array<Vec3, 3> box;
+  for (int a = 0; a < 3; ++a) box[a] = g.direction.col(a) * (a < g.dimension ? g.spacing[a] : 0.0);
+  const double reach = o.wall_mm + o.extra_dark_mm + o.outer_mm;  // window beyond the surface
+  const double band = std::max(o.inner_mm, reach);
+
+  for (int pass = 0; pass < o.iterations; ++pass) {
+    SignedDistanceOptions so;
+    so.sign = SignRule::Pseudonormal;  // open tubes: positive on the normals' side
+    const SignedDistanceField sdf(current, so);
+    const std::vector<Vec3> normals = vertexNormals(current);
+    // Voxels near the surface, in index order.
+    auto [lo, hi] = sdf.bounds();
+    lo.array() -= band;
+    hi.array() += band;
+    std::vector<Vec3> centres;
+    std::vector<std::size_t> index;
+    for (int k = 0; k < g.size[2]; ++k)
+      for (int j = 0; j < g.size[1]; ++j)
+        for (int i = 0; i < g.size[0]; ++i) {
+          const Vec3 c = g.indexToPhysical(Vec3(i, j, k));
+          if ((c.array() < lo.array()).any() || (c.array() > hi.array()).any()) continue;
+          centres.push_back(c);
+          index.push_back(g.linearIndex(i, j, k));
+        }
+    const std::vector<DistanceQuery> q = sdf.queries(centres);
+    std::vector<Vec3> foot;
+    std::vector<int> keep;
+    for (std::size_t v = 0; v < q.size(); ++v) {
+      if (q[v].distance < -o.inner_mm || q[v].distance > reach) continue;
+      // Beyond an open end the closest point is on the rim and the offset is not along
+      // the normal: such voxels do not see the wall's profile.
+      const Vec3 off = centres[v] - q[v].closest;
+      const double along = std::abs(q[v].distance);
+      if ((off.norm() - along) > 0.05 + 0.02 * along) continue;
+      foot.push_back(q[v].closest);
+      keep.push_back(static_cast<int>(v));
+    }
+    const PointHash hash(foot, o.patch_mm);
+    std::vector<VertexFit> fit(nv);
+    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
+      const Vec3& p = current.points[v];
+      const Vec3& n = normals[v];
+      if (n.norm() == 0) return;
+      double var = 0;
+      for (const Vec3& e : box) var += std::pow(n.dot(e), 2) / 12.0;
+      const double sigma = std::max(std::sqrt(var), 1e-3);
+      std::vector<Sample> s;
+      hash.forNear(p, [&](int f) {
+        if ((foot[f] - p).norm() > o.patch_mm) return;
+        const int v2 = keep[f];
+        s.push_back({q[v2].distance, image.data[index[v2]]});
+      });
+      fit[v] = fitVertex(s, sigma, o);
+    });
+    // Smoothed offsets: Gaussian-weighted mean over the fitted vertices nearby.
+    std::vector<double> smooth(nv, 0.0);
+    const double sm = o.smoothing_mm;
+    const PointHash vhash(current.points, sm > 0 ? 3 * sm : 1.0);
+    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
+      if (sm <= 0) {
+        smooth[v] = fit[v].ok ? fit[v].offset : 0.0;
+        return;
+      }
+      double sw = 0, sx = 0;
+      vhash.forNear(current.points[v], [&](int u) {
+        if (!fit[u].ok) return;
+        const double r2 = (current.points[u] - current.points[v]).squaredNorm();
+        if (r2 > 9 * sm * sm) return;
+        const double w = std::exp(-0.5 * r2 / (sm * sm));
+        sw += w;
+        sx += w * fit[u].offset;
+      });
+      smooth[v] = sw > 0 ? sx / sw : 0.0;
+    });
+    for (std::size_t v = 0; v < nv; ++v) {
+      current.points[v] += smooth[v] * normals[v];
+      total[v] += smooth[v];
+      if (fit[v].ok) fitted_any[v] = 1;
+    }
+  }
+  if (summary) {
+    summary->vertices = static_cast<int>(nv);
+    summary->vertices_fitted = static_cast<int>(std::count(fitted_any.begin(), fitted_any.end(), 1));
+    double a = 0, s = 0;
+    for (double t : total) a += std::abs(t), s += t;
+    summary->mean_abs_offset_mm = nv ? a / nv : 0;
+    summary->mean_signed_offset_mm = nv ? s / nv : 0;
+  }
+  return current.points;
+}
+
+}  // namespace arteria::segmentation

@@ -1,0 +1,73 @@
+// Sub-voxel refinement of a lumen surface against one image: each vertex moves along its
+// normal to where a partial-volume model of the wall fits the voxels around it best.
+//
+// Why: the registrations carry the mesh through the series and keep the correspondence of
+// its nodes, but a smooth control-grid field places a 1 mm wall seen through 1.5 mm voxels
+// only to a few tenths of a millimetre (docs/segmentation.md: bias at the collar, where the
+// template's wall is thinner than the image's dark band; lumen brightness that changes with
+// flow). The refinement measures the edge in the image itself.
+//
+// Model, along the outward normal with d the signed distance (mm) of a voxel centre to the
+// current surface: intensity(d) = L + (W − L)·Φ((d − δ)/σ) + (B − W)·Φ((d − δ − h)/σ):
+// lumen L inside, wall W over the wall thickness h, outer tissue B beyond, each edge
+// blurred by the voxel's box projected on the normal (σ² = Σ_a (n·e_a)² s_a²/12, a Gaussian
+// with the box's variance). L, W, B are free per vertex (so bias, flow enhancement and the
+// tissue outside the wall, collar or bath, need no model); δ is the vertex's offset.
+// Offsets are smoothed over the surface, applied, and the fit repeated.
+//
+// Positions are physical LPS mm; the mesh's triangles must be oriented so that their
+// normals point out of the lumen (as makeCylinderMesh's do), and the lumen must be
+// brighter than the wall (bright-blood cine MR).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/image.hpp"
+#include "core/mesh.hpp"
+
+namespace arteria::segmentation {
+
+struct SurfaceRefineOptions {
+  bool enabled = true;
+  // Wall thickness h of the model (mm): the template's wall.
+  double wall_mm = 1.0;
+  // Dark tissue that may lie on the wall (mm): the fitted dark band is 0.5·wall_mm to
+  // wall_mm + extra_dark_mm wide.
+  double extra_dark_mm = 2.0;
+  // Profile window: voxels from `inner_mm` inside the surface to `outer_mm` beyond the
+  // widest dark band (wall_mm + extra_dark_mm) outside, so that B is seen.
+  double inner_mm = 4.0;
+  double outer_mm = 1.5;
+  // Voxels whose closest surface point lies within this distance of a vertex fit its
+  // offset and levels (mm). Larger: less noise, less detail.
+  double patch_mm = 3.0;
+  // Offsets are searched within ±max_offset_mm of the current surface per pass.
+  double max_offset_mm = 1.5;
+  // Gaussian smoothing of the offsets over the surface (sigma, mm; 0 = none).
+  double smoothing_mm = 2.0;
+  // Passes of fit → smooth → move.
+  int iterations = 3;
+
+  std::string validate() const;
+};
+
+struct SurfaceRefineSummary {
+  int vertices = 0;
+  int vertices_fitted = 0;    // vertices with enough voxels and a bright-lumen fit
+  double mean_abs_offset_mm = 0;  // total |movement| along the normals, over all passes
+  double mean_signed_offset_mm = 0;
+};
+
+// The refined vertex positions (same order as mesh.points). Vertices without data (no
+// voxel near them, e.g. between the slices of a sparse protocol) follow the smoothed
+// offsets of their neighbours, or stay. Throws InvalidInput for a non-manifold mesh,
+// InvalidOption for bad options.
+std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
+                                const SurfaceRefineOptions& options = {},
+                                SurfaceRefineSummary* summary = nullptr);
+
+// Area-weighted vertex normals (unit; zero for an isolated vertex).
+std::vector<Vec3> vertexNormals(const TriangleMesh& mesh);
+
+}  // namespace arteria::segmentation
