@@ -48,6 +48,13 @@ nlohmann::json summaryJson(const RegistrationSummary& s) {
           {"time_s", s.time_s}};
 }
 
+nlohmann::json refineJson(const SurfaceRefineSummary& s) {
+  return {{"vertices_fitted", s.vertices_fitted},
+          {"vertices", s.vertices},
+          {"mean_offset_mm", s.mean_signed_offset_mm},
+          {"mean_abs_offset_mm", s.mean_abs_offset_mm}};
+}
+
 // NaN (an empty bin) becomes null in JSON.
 nlohmann::json numbers(const std::vector<double>& v) {
   nlohmann::json j = nlohmann::json::array();
@@ -113,7 +120,18 @@ int main(int argc, char** argv) {
                  "Template registration first control grid spacing (mm; negative: voxels)");
   app.add_option("--template-grid-final", options.template_registration.grid_final,
                  "Template registration final control grid spacing (mm; negative: voxels)");
-  app.add_option("--wall-mm", options.template_image.wall_mm, "Template wall thickness (mm)");
+  bool frames_full = false;
+  app.add_flag("--frames-full-motion", frames_full,
+               "Cylinder mode: keep the axial part of the motion to each frame too (default: radial only)");
+  app.add_option("--wall-mm", options.template_image.wall_mm, "Template wall thickness (mm); also the refinement's");
+  bool no_refine = false;
+  SurfaceRefineOptions& refine = options.refine;
+  app.add_flag("--no-refine", no_refine, "Keep the registered surfaces as they are (no sub-voxel edge fit)");
+  app.add_option("--refine-patch-mm", refine.patch_mm, "Refinement: radius of the voxels fitting each vertex (mm)");
+  app.add_option("--refine-smoothing-mm", refine.smoothing_mm, "Refinement: smoothing of the offsets over the surface (mm)");
+  app.add_option("--refine-iterations", refine.iterations, "Refinement: passes of fit, smooth, move");
+  app.add_option("--refine-dark-mm", refine.extra_dark_mm,
+                 "Refinement: dark tissue that may lie on the wall, beyond its thickness (mm)");
   app.add_option("--edge-mm", options.template_mesh.edge_mm, "Template mesh edge length (mm)");
   app.add_flag("--capped", options.template_mesh.capped, "Close the cylinder mesh at its ends");
   app.add_option("--overlay-slices", overlay_slices, "Cross-sections drawn per frame (plus one along the axis)")
@@ -126,6 +144,9 @@ int main(int argc, char** argv) {
       throw InvalidOption("--cylinder", "give --cylinder or --template-image with --template-mesh");
     options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
     options.template_radial_only = !template_full;
+    options.frames_radial_only = !frames_full;
+    refine.enabled = !no_refine;
+    refine.wall_mm = options.template_image.wall_mm;
     if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);
 
     // Every input is read and checked before DIR is touched.
@@ -163,6 +184,15 @@ int main(int argc, char** argv) {
     run.config["frame_registration"] = registrationJson(options.frame_registration);
     run.config["template_registration"] = registrationJson(options.template_registration);
     run.config["wall_mm"] = options.template_image.wall_mm;
+    run.config["refine"] = {{"enabled", refine.enabled},
+                            {"patch_mm", refine.patch_mm},
+                            {"smoothing_mm", refine.smoothing_mm},
+                            {"iterations", refine.iterations},
+                            {"extra_dark_mm", refine.extra_dark_mm},
+                            {"max_offset_mm", refine.max_offset_mm},
+                            {"inner_mm", refine.inner_mm},
+                            {"outer_mm", refine.outer_mm}};
+    run.config["frames_radial_only"] = options.frames_radial_only;
     run.config["edge_mm"] = options.template_mesh.edge_mm;
     run.config["capped"] = options.template_mesh.capped;
     run.config["chain_frames"] = options.chain_frames;
@@ -181,8 +211,12 @@ int main(int argc, char** argv) {
             : segmentSeries(series, cylinder, options, run.progress());
     run.endProgress();
     const SegmentationSummary& s = result.summary;
-    log->info("reference {:.2f} s, template {:.2f} s, frames {:.2f} s", s.reference_time_s,
-              s.template_time_s, s.frames_time_s);
+    log->info("reference {:.2f} s, template {:.2f} s, frames {:.2f} s, refinement {:.2f} s",
+              s.reference_time_s, s.template_time_s, s.frames_time_s, s.refine_time_s);
+    if (options.refine.enabled)
+      log->info("refinement on the reference: {} of {} vertices fitted, mean offset {:+.3f} mm (|.| {:.3f})",
+                s.reference_refinement.vertices_fitted, s.reference_refinement.vertices,
+                s.reference_refinement.mean_signed_offset_mm, s.reference_refinement.mean_abs_offset_mm);
     log->info("template registration:\n{}", s.template_registration.briefReport());
 
     const auto write_start = std::chrono::steady_clock::now();
@@ -232,7 +266,8 @@ int main(int argc, char** argv) {
                         {"mean_radius_mm", profile.mean_radius_mm[f]},
                         {"radius_profile_mm", numbers(profile.bin_radius_mm[f])},
                         {"to_reference", summaryJson(s.reference_registrations[f])},
-                        {"from_reference", summaryJson(s.frame_registrations[f])}});
+                        {"from_reference", summaryJson(s.frame_registrations[f])},
+                        {"refinement", refineJson(s.frame_refinements[f])}});
     run.summary["frames"] = frames;
     run.summary["axis"] = {{"start_mm", {axis.start_mm.x(), axis.start_mm.y(), axis.start_mm.z()}},
                            {"end_mm", {axis.end_mm.x(), axis.end_mm.y(), axis.end_mm.z()}}};
@@ -244,11 +279,13 @@ int main(int argc, char** argv) {
                                   {"wall", s.intensities.wall},
                                   {"bath", s.intensities.bath}};
     run.summary["template_registration"] = summaryJson(s.template_registration);
-    const double total = s.reference_time_s + s.template_time_s + s.frames_time_s;
+    run.summary["reference_refinement"] = refineJson(s.reference_refinement);
+    const double total = s.reference_time_s + s.template_time_s + s.frames_time_s + s.refine_time_s;
     run.summary["timings_s"] = {
         {"reference", s.reference_time_s},
         {"template", s.template_time_s},
         {"frames", s.frames_time_s},
+        {"refine", s.refine_time_s},
         {"per_frame", total / static_cast<double>(series.frameCount())},
         {"write", std::chrono::duration<double>(std::chrono::steady_clock::now() - write_start).count()}};
     run.finish();

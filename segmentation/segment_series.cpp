@@ -76,9 +76,33 @@ SeriesRegistrationResult registerFrames(const ImageF& reference, const ImageSeri
   return out;
 }
 
+// Keeps only the part of each point's motion from `from` to `to` that is radial about
+// the cylinder's axis (a point on the axis keeps its motion).
+void keepRadialMotion(const Cylinder& c, const std::vector<Vec3>& from, std::vector<Vec3>& to) {
+  const Vec3 a = c.axis();
+  for (std::size_t n = 0; n < from.size(); ++n) {
+    const Vec3 d = from[n] - c.start_mm;
+    const Vec3 radial = d - d.dot(a) * a;
+    if (radial.norm() < 1e-9) continue;
+    const Vec3 e = radial.normalized();
+    to[n] = from[n] + (to[n] - from[n]).dot(e) * e;
+  }
+}
+
+// The refined positions of `points` (on `mesh`'s triangles) against `image`, or the points
+// as they are when refinement is off.
+std::vector<Vec3> refined(const ImageF& image, const TriangleMesh& mesh, std::vector<Vec3> points,
+                          const SurfaceRefineOptions& options, SurfaceRefineSummary& summary) {
+  if (!options.enabled || options.iterations == 0) return points;
+  TriangleMesh m;
+  m.points = std::move(points);
+  m.cells = mesh.cells;
+  return refineSurface(image, m, options, &summary);
+}
+
 // Steps 2 and 3 once the reference and the template exist.
 void propagate(const ImageSeries& series, const SegmentationOptions& options,
-               const LabelImage* mask, const Cylinder* radial_about, SegmentationResult& result,
+               const LabelImage* mask, const Cylinder* cylinder, SegmentationResult& result,
                const ProgressCallback& progress) {
   auto start = Clock::now();
   RegistrationMasks masks;
@@ -88,17 +112,16 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
                      nullptr, subRange(progress, 0.45, 0.55));
   result.reference_mesh = result.template_mesh;
   result.reference_mesh.points = mapPoints(onto_reference.transform, result.template_mesh.points);
-  if (radial_about)
-    for (std::size_t n = 0; n < result.template_mesh.points.size(); ++n) {
-      const Vec3& x = result.template_mesh.points[n];
-      const Vec3 a = radial_about->axis(), d = x - radial_about->start_mm;
-      const Vec3 radial = d - d.dot(a) * a;
-      if (radial.norm() < 1e-9) continue;  // a cap centre on the axis keeps its motion
-      const Vec3 e = radial.normalized();
-      result.reference_mesh.points[n] = x + (result.reference_mesh.points[n] - x).dot(e) * e;
-    }
+  if (cylinder && options.template_radial_only)
+    keepRadialMotion(*cylinder, result.template_mesh.points, result.reference_mesh.points);
   result.summary.template_registration = onto_reference.summary;
   result.summary.template_time_s = secondsSince(start);
+  start = Clock::now();
+  result.reference_mesh.points = refined(result.reference, result.reference_mesh,
+                                         result.reference_mesh.points, options.refine,
+                                         result.summary.reference_refinement);
+  const double refine_s = secondsSince(start);
+  double frames_refine_s = 0;
 
   start = Clock::now();
   const SeriesRegistrationResult to_frames =
@@ -106,11 +129,19 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
                      options.chain_frames, subRange(progress, 0.55, 1.0));
   result.surfaces.triangles = result.reference_mesh.cells;
   result.surfaces.time_s = series.time_s;
+  result.summary.frame_refinements.resize(series.frameCount());
   for (std::size_t f = 0; f < series.frameCount(); ++f) {
-    result.surfaces.points.push_back(mapPoints(to_frames.transforms[f], result.reference_mesh.points));
+    std::vector<Vec3> moved = mapPoints(to_frames.transforms[f], result.reference_mesh.points);
+    if (cylinder && options.frames_radial_only)
+      keepRadialMotion(*cylinder, result.reference_mesh.points, moved);
+    const auto t = Clock::now();
+    result.surfaces.points.push_back(refined(series.frames[f], result.reference_mesh, std::move(moved),
+                                             options.refine, result.summary.frame_refinements[f]));
+    frames_refine_s += secondsSince(t);
     result.summary.frame_registrations.push_back(to_frames.summaries[f]);
   }
-  result.summary.frames_time_s = secondsSince(start);
+  result.summary.frames_time_s = secondsSince(start) - frames_refine_s;  // registrations only
+  result.summary.refine_time_s = refine_s + frames_refine_s;
 }
 
 void requireUsableOptions(const SegmentationOptions& options, const ImageSeries& series) {
@@ -129,6 +160,7 @@ std::string SegmentationOptions::validate() const {
   if (auto p = template_image.validate(); !p.empty()) return "template: " + p;
   if (auto p = template_mesh.validate(); !p.empty()) return "template mesh: " + p;
   if (!(mask_margin_mm > 0)) return "mask_margin_mm must be positive";
+  if (auto p = refine.validate(); !p.empty()) return p;
   return {};
 }
 
@@ -205,8 +237,7 @@ SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cyli
   result.template_image = makeCylinderImage(result.reference.geometry, cylinder,
                                             result.summary.intensities, options.template_image);
   result.template_mesh = makeCylinderMesh(cylinder, options.template_mesh);
-  propagate(series, options, &mask, options.template_radial_only ? &cylinder : nullptr, result,
-            progress);
+  propagate(series, options, &mask, &cylinder, result, progress);
   return result;
 }
 

@@ -21,6 +21,7 @@
 #include "core/progress.hpp"
 #include "registration/registration.hpp"
 #include "segmentation/cylinder_template.hpp"
+#include "segmentation/surface_refine.hpp"
 
 namespace arteria::segmentation {
 
@@ -58,6 +59,17 @@ struct SegmentationOptions {
   // and compresses the mesh ~30 mm along the tube (docs/segmentation.md); the radial part is
   // the shape information.
   bool template_radial_only = true;
+  // Cylinder mode, step 3: the same for the motion from the reference to each frame (on a
+  // straight tube the axial part slides and bunches the mesh where the tube has no feature;
+  // the phantom's wall moves radially).
+  bool frames_radial_only = true;
+
+  // Sub-voxel refinement of every surface against its own image (the reference mesh
+  // against the reference, each frame's carried mesh against the frame): each vertex moves
+  // along its normal to the best partial-volume fit of the lumen edge (surface_refine.hpp).
+  // The registrations keep the nodes' correspondence and bring them within the refinement's
+  // reach; the refinement places the edge. Its wall thickness is the template's.
+  SurfaceRefineOptions refine;
 
   static RegistrationOptions defaultFrameRegistration();
 
@@ -70,14 +82,16 @@ struct SegmentationSummary {
   std::vector<RegistrationSummary> reference_registrations;  // step 1, per frame
   RegistrationSummary template_registration;                 // step 2
   std::vector<RegistrationSummary> frame_registrations;      // step 3, per frame
-  double reference_time_s = 0, template_time_s = 0, frames_time_s = 0;
+  SurfaceRefineSummary reference_refinement;             // step 2's mesh on the reference
+  std::vector<SurfaceRefineSummary> frame_refinements;   // step 3, per frame
+  double reference_time_s = 0, template_time_s = 0, frames_time_s = 0, refine_time_s = 0;
 };
 
 struct SegmentationResult {
   ImageF reference;             // on frame `reference_frame`'s grid
   ImageF template_image;
   TriangleMesh template_mesh;   // in the template's space
-  TriangleMesh reference_mesh;  // carried onto the reference
+  TriangleMesh reference_mesh;  // carried onto the reference (and refined on it)
   SurfaceSeries surfaces;       // one surface per frame, the series' times
   SegmentationSummary summary;
 };

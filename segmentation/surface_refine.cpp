@@ -193,11 +193,6 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     std::vector<int> keep;
     for (std::size_t v = 0; v < q.size(); ++v) {
       if (q[v].distance < -o.inner_mm || q[v].distance > reach) continue;
-      // Beyond an open end the closest point is on the rim and the offset is not along
-      // the normal: such voxels do not see the wall's profile.
-      const Vec3 off = centres[v] - q[v].closest;
-      const double along = std::abs(q[v].distance);
-      if ((off.norm() - along) > 0.05 + 0.02 * along) continue;
       foot.push_back(q[v].closest);
       keep.push_back(static_cast<int>(v));
     }
@@ -214,6 +209,10 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
       hash.forNear(p, [&](int f) {
         if ((foot[f] - p).norm() > o.patch_mm) return;
         const int v2 = keep[f];
+        // Only voxels seen along the normal: beyond an open end (or a fold) the closest
+        // point is on the rim and the voxel does not see this vertex's wall profile.
+        const Vec3 off = centres[v2] - foot[f];
+        if (std::abs(off.dot(n)) < 0.9 * off.norm() - 0.05) return;
         s.push_back({q[v2].distance, image.data[index[v2]]});
       });
       fit[v] = fitVertex(s, sigma, o);
