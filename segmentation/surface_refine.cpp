@@ -14,7 +14,42 @@ namespace arteria::segmentation {
 
 namespace {
 
-double phi(double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }
+// Edge response of a voxel: the fraction of its box lying beyond a plane at signed distance
+// t (mm) past the box centre along the normal, i.e. the CDF of u = Σ_a U_a·w_a with U_a
+// uniform on [−½, ½] and w_a = |n·e_a|·spacing_a the box's extent along the normal.
+// Inclusion-exclusion over the box corners; widths under 5% of the total are dropped
+// (a normal along a grid axis), which keeps the formula well conditioned.
+class BoxEdge {
+ public:
+  explicit BoxEdge(std::array<double, 3> w) {
+    const double total = w[0] + w[1] + w[2];
+    for (double x : w)
+      if (x > 0.05 * total) w_.push_back(x);
+    if (w_.empty()) w_.push_back(std::max(total, 1e-3));
+    half_ = 0;
+    norm_ = 1;
+    for (double x : w_) half_ += 0.5 * x, norm_ *= x;
+    for (std::size_t k = 1; k <= w_.size(); ++k) norm_ *= static_cast<double>(k);  // k! ∏w
+  }
+  double operator()(double t) const {
+    if (t <= -half_) return 0.0;
+    if (t >= half_) return 1.0;
+    const std::size_t n = w_.size();
+    double sum = 0;
+    for (unsigned corner = 0; corner < (1u << n); ++corner) {
+      double x = t + half_;
+      int sign = 1;
+      for (std::size_t a = 0; a < n; ++a)
+        if (corner & (1u << a)) x -= w_[a], sign = -sign;
+      if (x > 0) sum += sign * std::pow(x, static_cast<double>(n));
+    }
+    return std::clamp(sum / norm_, 0.0, 1.0);
+  }
+
+ private:
+  std::vector<double> w_;
+  double half_ = 0, norm_ = 1;
+};
 
 // Cells of side `cell` (mm) holding indices of points: neighbours within `cell` of a point
 // are in the 27 cells around it. Built sequentially, so iteration order is fixed.
@@ -54,7 +89,8 @@ struct Sample {
 
 struct VertexFit {
   bool ok = false;
-  double offset = 0;
+  double offset = 0;  // of the lumen edge from the current surface, mm
+  double width = 0;   // of the dark band, mm
 };
 
 constexpr double kStep = 0.05;  // offset search step (mm); band widths are multiples of it
@@ -64,11 +100,11 @@ constexpr double kStep = 0.05;  // offset search step (mm); band widths are mult
 // The dark band beyond the lumen edge is the wall plus whatever dark tissue lies on it (the
 // phantom's collar and strap; fat, a stent): its width is searched too, from half the wall
 // to the wall plus `extra_dark_mm`, so that the band's far edge does not pull the lumen edge.
-VertexFit fitVertex(const std::vector<Sample>& s, double sigma, const SurfaceRefineOptions& o) {
+VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const SurfaceRefineOptions& o) {
   VertexFit out;
   if (s.size() < 8) return out;
   const int n = static_cast<int>(std::ceil(o.max_offset_mm / kStep));
-  const int w_lo = static_cast<int>(std::lround(0.5 * o.wall_mm / kStep));
+  const int w_lo = static_cast<int>(std::lround(o.wall_mm / kStep));
   const int w_hi = static_cast<int>(std::lround((o.wall_mm + o.extra_dark_mm) / kStep));
   const int w_step = 5;  // 0.25 mm
   // edge[m][i] = Φ((d_i − m·step)/σ) for every edge position m the search visits.
@@ -77,7 +113,7 @@ VertexFit fitVertex(const std::vector<Sample>& s, double sigma, const SurfaceRef
   std::vector<double> edge(static_cast<std::size_t>(m_hi - m_lo + 1) * ns);
   for (int m = m_lo; m <= m_hi; ++m)
     for (std::size_t i = 0; i < ns; ++i)
-      edge[(m - m_lo) * ns + i] = phi((s[i].d - m * kStep) / sigma);
+      edge[(m - m_lo) * ns + i] = response(s[i].d - m * kStep);
   // The normal equations need, per edge position m, Σa, Σa², Σy·a (a = edge[m]), and per
   // pair of edges only Σa_k·a_{k+w}: everything else is a sum of those.
   const std::size_t nm = static_cast<std::size_t>(m_hi - m_lo + 1);
@@ -89,7 +125,7 @@ VertexFit fitVertex(const std::vector<Sample>& s, double sigma, const SurfaceRef
       const double e = edge[m * ns + i];
       sa[m] += e, saa[m] += e * e, sya[m] += e * s[i].value;
     }
-  std::vector<double> rss(2 * n + 1, INFINITY);
+  std::vector<double> rss(2 * n + 1, INFINITY), width(2 * n + 1, 0.0);
   double best = INFINITY;
   int best_k = 0;
   for (int k = -n; k <= n; ++k) {
@@ -114,7 +150,8 @@ VertexFit fitVertex(const std::vector<Sample>& s, double sigma, const SurfaceRef
       const Eigen::Vector3d b(sy - sya[ka], sya[ka] - sya[kc], sya[kc]);
       const Eigen::Vector3d lev = A.ldlt().solve(b);
       if (!(lev[0] > lev[1])) continue;  // the lumen is the bright side
-      rss[k + n] = std::min(rss[k + n], std::max(0.0, yy - lev.dot(b)));
+      const double r = std::max(0.0, yy - lev.dot(b));
+      if (r < rss[k + n]) rss[k + n] = r, width[k + n] = w * kStep;
     }
     if (rss[k + n] < best) best = rss[k + n], best_k = k;
   }
@@ -127,6 +164,34 @@ VertexFit fitVertex(const std::vector<Sample>& s, double sigma, const SurfaceRef
     offset += 0.5 * kStep * (l - r) / (l - 2 * c + r);
   out.ok = true;
   out.offset = offset;
+  out.width = width[best_k + n];
+  return out;
+}
+
+// Gaussian-weighted mean (sigma `radius_mm`, cut at 3 sigma) of `value` over the points
+// with weight[i] > 0 near each point; 0 where none is near. radius 0: the values as they
+// are (0 where unweighted).
+std::vector<double> smoothOverSurface(const std::vector<Vec3>& points, const std::vector<double>& value,
+                                      const std::vector<double>& weight, double radius_mm) {
+  const std::size_t n = points.size();
+  std::vector<double> out(n, 0.0);
+  if (radius_mm <= 0) {
+    for (std::size_t v = 0; v < n; ++v) out[v] = weight[v] > 0 ? value[v] : 0.0;
+    return out;
+  }
+  const PointHash hash(points, 3 * radius_mm);
+  tbb::parallel_for(std::size_t{0}, n, [&](std::size_t v) {
+    double sw = 0, sx = 0;
+    hash.forNear(points[v], [&](int u) {
+      if (!(weight[u] > 0)) return;
+      const double r2 = (points[u] - points[v]).squaredNorm();
+      if (r2 > 9 * radius_mm * radius_mm) return;
+      const double w = weight[u] * std::exp(-0.5 * r2 / (radius_mm * radius_mm));
+      sw += w;
+      sx += w * value[u];
+    });
+    out[v] = sw > 0 ? sx / sw : 0.0;
+  });
   return out;
 }
 
@@ -197,15 +262,14 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
       keep.push_back(static_cast<int>(v));
     }
     const PointHash hash(foot, o.patch_mm);
-    std::vector<VertexFit> fit(nv);
+    // Each vertex's samples: voxels whose closest surface point lies within the patch.
+    std::vector<std::vector<Sample>> samples(nv);
+    std::vector<BoxEdge> response(nv, BoxEdge({1, 1, 1}));
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
       const Vec3& p = current.points[v];
       const Vec3& n = normals[v];
       if (n.norm() == 0) return;
-      double var = 0;
-      for (const Vec3& e : box) var += std::pow(n.dot(e), 2) / 12.0;
-      const double sigma = std::max(std::sqrt(var), 1e-3);
-      std::vector<Sample> s;
+      response[v] = BoxEdge({std::abs(n.dot(box[0])), std::abs(n.dot(box[1])), std::abs(n.dot(box[2]))});
       hash.forNear(p, [&](int f) {
         if ((foot[f] - p).norm() > o.patch_mm) return;
         const int v2 = keep[f];
@@ -213,30 +277,15 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
         // point is on the rim and the voxel does not see this vertex's wall profile.
         const Vec3 off = centres[v2] - foot[f];
         if (std::abs(off.dot(n)) < 0.9 * off.norm() - 0.05) return;
-        s.push_back({q[v2].distance, image.data[index[v2]]});
+        samples[v].push_back({q[v2].distance, image.data[index[v2]]});
       });
-      fit[v] = fitVertex(s, sigma, o);
     });
-    // Smoothed offsets: Gaussian-weighted mean over the fitted vertices nearby.
-    std::vector<double> smooth(nv, 0.0);
-    const double sm = o.smoothing_mm;
-    const PointHash vhash(current.points, sm > 0 ? 3 * sm : 1.0);
-    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
-      if (sm <= 0) {
-        smooth[v] = fit[v].ok ? fit[v].offset : 0.0;
-        return;
-      }
-      double sw = 0, sx = 0;
-      vhash.forNear(current.points[v], [&](int u) {
-        if (!fit[u].ok) return;
-        const double r2 = (current.points[u] - current.points[v]).squaredNorm();
-        if (r2 > 9 * sm * sm) return;
-        const double w = std::exp(-0.5 * r2 / (sm * sm));
-        sw += w;
-        sx += w * fit[u].offset;
-      });
-      smooth[v] = sw > 0 ? sx / sw : 0.0;
-    });
+    std::vector<VertexFit> fit(nv);
+    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) { fit[v] = fitVertex(samples[v], response[v], o); });
+    std::vector<double> ok(nv);
+    std::vector<double> offset(nv);
+    for (std::size_t v = 0; v < nv; ++v) offset[v] = fit[v].offset, ok[v] = fit[v].ok;
+    const std::vector<double> smooth = smoothOverSurface(current.points, offset, ok, o.smoothing_mm);
     for (std::size_t v = 0; v < nv; ++v) {
       current.points[v] += smooth[v] * normals[v];
       total[v] += smooth[v];

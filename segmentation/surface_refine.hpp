@@ -8,11 +8,12 @@
 // flow). The refinement measures the edge in the image itself.
 //
 // Model, along the outward normal with d the signed distance (mm) of a voxel centre to the
-// current surface: intensity(d) = L + (W − L)·Φ((d − δ)/σ) + (B − W)·Φ((d − δ − h)/σ):
-// lumen L inside, wall W over the wall thickness h, outer tissue B beyond, each edge
-// blurred by the voxel's box projected on the normal (σ² = Σ_a (n·e_a)² s_a²/12, a Gaussian
-// with the box's variance). L, W, B are free per vertex (so bias, flow enhancement and the
-// tissue outside the wall, collar or bath, need no model); δ is the vertex's offset.
+// current surface: intensity(d) = L + (W − L)·G(d − δ) + (B − W)·G(d − δ − h): lumen L
+// inside, a dark band W (the wall, and any dark tissue on it) of width h, outer tissue B
+// beyond, each edge seen through the voxel's box projected on the normal (G = fraction of
+// the box beyond the edge, exact for a planar edge and a box-averaging voxel). L, W, B and
+// h are free per vertex (so bias, flow enhancement and the tissue outside the wall, collar
+// or bath, need no model); δ is the vertex's offset.
 // Offsets are smoothed over the surface, applied, and the fit repeated.
 //
 // Positions are physical LPS mm; the mesh's triangles must be oriented so that their
