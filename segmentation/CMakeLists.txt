@@ -15,7 +15,7 @@ target_include_directories(arteria_segmentation SYSTEM PRIVATE ${ARTERIA_OPENCV_
 
 arteria_add_tests(arteria_segmentation
   cylinder_template_test.cpp surface_check_test.cpp radius_profile_test.cpp overlay_test.cpp
-  segment_series_test.cpp)
+  segment_series_test.cpp surface_refine_test.cpp)
 # The tests score segmentations against the phantom's closed-form truth.
 if(TARGET arteria_segmentation_tests)
   target_link_libraries(arteria_segmentation_tests PRIVATE arteria_phantom

@@ -41,7 +41,7 @@ class BoxEdge {
       int sign = 1;
       for (std::size_t a = 0; a < n; ++a)
         if (corner & (1u << a)) x -= w_[a], sign = -sign;
-      if (x > 0) sum += sign * std::pow(x, static_cast<double>(n));
+      if (x > 0) sum += sign * (n == 1 ? x : n == 2 ? x * x : x * x * x);
     }
     return std::clamp(sum / norm_, 0.0, 1.0);
   }
@@ -91,6 +91,7 @@ struct VertexFit {
   bool ok = false;
   double offset = 0;  // of the lumen edge from the current surface, mm
   double width = 0;   // of the dark band, mm
+  double wall_level = 0;  // W, image units
 };
 
 constexpr double kStep = 0.05;  // offset search step (mm); band widths are multiples of it
@@ -100,10 +101,16 @@ constexpr double kStep = 0.05;  // offset search step (mm); band widths are mult
 // The dark band beyond the lumen edge is the wall plus whatever dark tissue lies on it (the
 // phantom's collar and strap; fat, a stent): its width is searched too, from half the wall
 // to the wall plus `extra_dark_mm`, so that the band's far edge does not pull the lumen edge.
-VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const SurfaceRefineOptions& o) {
+//
+// With `wall_level` finite, W is fixed to it: where the normal runs along a grid axis every
+// voxel column sees the wall at the same phase, and the offset, the band's width and its
+// level cannot all be told apart from the two partial-volume voxels across a thin wall.
+VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const SurfaceRefineOptions& o,
+                    double range_mm, double wall_level = NAN) {
+  const bool fixed_w = std::isfinite(wall_level);
   VertexFit out;
   if (s.size() < 8) return out;
-  const int n = static_cast<int>(std::ceil(o.max_offset_mm / kStep));
+  const int n = static_cast<int>(std::ceil(range_mm / kStep));
   const int w_lo = static_cast<int>(std::lround(o.wall_mm / kStep));
   const int w_hi = static_cast<int>(std::lround((o.wall_mm + o.extra_dark_mm) / kStep));
   const int w_step = 5;  // 0.25 mm
@@ -125,7 +132,7 @@ VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const
       const double e = edge[m * ns + i];
       sa[m] += e, saa[m] += e * e, sya[m] += e * s[i].value;
     }
-  std::vector<double> rss(2 * n + 1, INFINITY), width(2 * n + 1, 0.0);
+  std::vector<double> rss(2 * n + 1, INFINITY), width(2 * n + 1, 0.0), level(2 * n + 1, 0.0);
   double best = INFINITY;
   int best_k = 0;
   for (int k = -n; k <= n; ++k) {
@@ -148,10 +155,23 @@ VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const
       // beyond the band, say).
       A.diagonal().array() += 1e-6;
       const Eigen::Vector3d b(sy - sya[ka], sya[ka] - sya[kc], sya[kc]);
-      const Eigen::Vector3d lev = A.ldlt().solve(b);
-      if (!(lev[0] > lev[1])) continue;  // the lumen is the bright side
-      const double r = std::max(0.0, yy - lev.dot(b));
-      if (r < rss[k + n]) rss[k + n] = r, width[k + n] = w * kStep;
+      double r, lumen, wall;
+      if (fixed_w) {
+        // Unknowns L, B against y − W·(a − c).
+        Eigen::Matrix2d M;
+        M << A(0, 0), A(0, 2), A(2, 0), A(2, 2);
+        const Eigen::Vector2d rhs(b[0] - wall_level * A(0, 1), b[2] - wall_level * A(2, 1));
+        const Eigen::Vector2d lev = M.ldlt().solve(rhs);
+        lumen = lev[0], wall = wall_level;
+        r = yy - 2 * wall_level * b[1] + wall_level * wall_level * A(1, 1) - lev.dot(rhs);
+      } else {
+        const Eigen::Vector3d lev = A.ldlt().solve(b);
+        lumen = lev[0], wall = lev[1];
+        r = yy - lev.dot(b);
+      }
+      if (!(lumen > wall)) continue;  // the lumen is the bright side
+      r = std::max(0.0, r);
+      if (r < rss[k + n]) rss[k + n] = r, width[k + n] = w * kStep, level[k + n] = wall;
     }
     if (rss[k + n] < best) best = rss[k + n], best_k = k;
   }
@@ -165,18 +185,19 @@ VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const
   out.ok = true;
   out.offset = offset;
   out.width = width[best_k + n];
+  out.wall_level = level[best_k + n];
   return out;
 }
 
 // Gaussian-weighted mean (sigma `radius_mm`, cut at 3 sigma) of `value` over the points
-// with weight[i] > 0 near each point; 0 where none is near. radius 0: the values as they
-// are (0 where unweighted).
+// with weight[i] > 0 near each point; NaN where none is near. radius 0: the values as they
+// are (NaN where unweighted).
 std::vector<double> smoothOverSurface(const std::vector<Vec3>& points, const std::vector<double>& value,
                                       const std::vector<double>& weight, double radius_mm) {
   const std::size_t n = points.size();
-  std::vector<double> out(n, 0.0);
+  std::vector<double> out(n, NAN);
   if (radius_mm <= 0) {
-    for (std::size_t v = 0; v < n; ++v) out[v] = weight[v] > 0 ? value[v] : 0.0;
+    for (std::size_t v = 0; v < n; ++v) out[v] = weight[v] > 0 ? value[v] : NAN;
     return out;
   }
   const PointHash hash(points, 3 * radius_mm);
@@ -190,7 +211,25 @@ std::vector<double> smoothOverSurface(const std::vector<Vec3>& points, const std
       sw += w;
       sx += w * value[u];
     });
-    out[v] = sw > 0 ? sx / sw : 0.0;
+    out[v] = sw > 0 ? sx / sw : NAN;
+  });
+  return out;
+}
+
+// Median of `value` over the points with ok[i] near each point (within `radius_mm`); NaN
+// where none is. Robust against the vertices whose own estimate is ill-determined.
+std::vector<double> medianOverSurface(const std::vector<Vec3>& points, const std::vector<double>& value,
+                                      const std::vector<double>& ok, double radius_mm) {
+  const PointHash hash(points, radius_mm);
+  std::vector<double> out(points.size(), NAN);
+  tbb::parallel_for(std::size_t{0}, points.size(), [&](std::size_t v) {
+    std::vector<double> near;
+    hash.forNear(points[v], [&](int u) {
+      if (ok[u] > 0 && (points[u] - points[v]).norm() <= radius_mm) near.push_back(value[u]);
+    });
+    if (near.empty()) return;
+    std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
+    out[v] = near[near.size() / 2];
   });
   return out;
 }
@@ -202,7 +241,7 @@ std::string SurfaceRefineOptions::validate() const {
   if (!(inner_mm > 0) || !(outer_mm > 0)) return "refinement window must be positive on both sides";
   if (!(patch_mm > 0)) return "refinement patch radius must be positive";
   if (!(max_offset_mm > 0)) return "refinement search range must be positive";
-  if (!(smoothing_mm >= 0)) return "refinement smoothing must be non-negative";
+  if (!(smoothing_mm >= 0) || !(fill_mm >= 0)) return "refinement smoothing must be non-negative";
   if (iterations < 0) return "refinement iterations must be non-negative";
   return {};
 }
@@ -280,12 +319,30 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
         samples[v].push_back({q[v2].distance, image.data[index[v2]]});
       });
     });
+    // The first pass searches the whole range; later ones correct what is left (a third).
+    const double range = pass == 0 ? o.max_offset_mm : std::max(0.5, o.max_offset_mm / 3);
     std::vector<VertexFit> fit(nv);
-    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) { fit[v] = fitVertex(samples[v], response[v], o); });
-    std::vector<double> ok(nv);
+    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) { fit[v] = fitVertex(samples[v], response[v], o, range); });
+    // The wall's level, from the neighbourhood (median: the vertices that cannot tell it
+    // from the band's width do not pull it), fixed for the final fit of each vertex.
+    std::vector<double> ok(nv), level(nv);
+    for (std::size_t v = 0; v < nv; ++v) level[v] = fit[v].wall_level, ok[v] = fit[v].ok;
+    const std::vector<double> wall_level = medianOverSurface(current.points, level, ok, 2 * o.patch_mm);
+    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
+      if (std::isfinite(wall_level[v])) fit[v] = fitVertex(samples[v], response[v], o, range, wall_level[v]);
+    });
     std::vector<double> offset(nv);
     for (std::size_t v = 0; v < nv; ++v) offset[v] = fit[v].offset, ok[v] = fit[v].ok;
-    const std::vector<double> smooth = smoothOverSurface(current.points, offset, ok, o.smoothing_mm);
+    std::vector<double> smooth = smoothOverSurface(current.points, offset, ok, o.smoothing_mm);
+    // Vertices with no fitted neighbour (between the slices of a sparse protocol) follow
+    // the offsets of the fitted vertices further away, else stay.
+    if (o.fill_mm > 0) {
+      const std::vector<double> fill = smoothOverSurface(current.points, offset, ok, o.fill_mm);
+      for (std::size_t v = 0; v < nv; ++v)
+        if (!std::isfinite(smooth[v])) smooth[v] = fill[v];
+    }
+    for (double& x : smooth)
+      if (!std::isfinite(x)) x = 0.0;
     for (std::size_t v = 0; v < nv; ++v) {
       current.points[v] += smooth[v] * normals[v];
       total[v] += smooth[v];

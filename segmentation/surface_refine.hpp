@@ -47,6 +47,9 @@ struct SurfaceRefineOptions {
   double max_offset_mm = 1.5;
   // Gaussian smoothing of the offsets over the surface (sigma, mm; 0 = none).
   double smoothing_mm = 2.0;
+  // Vertices with no fitted vertex within 3·smoothing_mm (between the slices of a sparse
+  // protocol) take the offsets of the fitted ones smoothed with this sigma (mm; 0 = stay).
+  double fill_mm = 5.0;
   // Passes of fit → smooth → move.
   int iterations = 3;
 
@@ -62,7 +65,7 @@ struct SurfaceRefineSummary {
 
 // The refined vertex positions (same order as mesh.points). Vertices without data (no
 // voxel near them, e.g. between the slices of a sparse protocol) follow the smoothed
-// offsets of their neighbours, or stay. Throws InvalidInput for a non-manifold mesh,
+// offsets of their neighbours (fill_mm), or stay. Throws InvalidInput for a non-manifold mesh,
 // InvalidOption for bad options.
 std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
                                 const SurfaceRefineOptions& options = {},

@@ -8,25 +8,35 @@ add_test(NAME segment_bad_input
           ${CMAKE_BINARY_DIR}/bin ${CMAKE_CURRENT_BINARY_DIR}/segment_bad_input)
 
 # 3D-volume mode: 1.5 mm in-plane voxels, 3 mm slices, 16 frames over one cycle, flow-varying
-# lumen brightness, ±10% bias, SNR 20 (the phantom's defaults).
-# TARGETS (issue 6): mean radial error <= 0.1 mm, pulsation amplitude within 5% per region,
-# no frame worse than 2x the mean. NOT REACHED with the registration as it stands: measured
-# 0.46 mm mean, amplitudes 9-25% high (109% in the strapped region), worst frame 1.19x the
-# mean (docs/segmentation.md).
-# The bounds below guard what is achieved (so a regression fails); they are not the targets.
+# lumen brightness, ±10% bias, SNR 20 (the phantom's defaults). TARGETS (issue 6): mean radial
+# error <= 0.1 mm, pulsation amplitude within 5% per region, no frame worse than 2x the mean.
+# The phantom draws partial volume with 12x12 in-plane samples per voxel: at its default 4x4
+# an edge along a grid axis moves in 0.375 mm steps, which is the truth's own uncertainty
+# (docs/segmentation.md). Measured: 0.079 mm, amplitudes within 0.7-8.6% (the strapped
+# region worst), worst frame 1.29x the mean. The amplitude bound is 10%: 5% is not reached
+# in every region.
 add_test(NAME segment_volume_accuracy
-  COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume small "{}"
-          0,0,-42,0,0,42,9.25
-          -- --max-mean-error 0.55 --max-amplitude-error 1.2 --max-frame-ratio 2)
+  COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume small
+          "{\"image\": {\"in_plane_supersampling\": 12}}" 0,0,-42,0,0,42,9.25
+          -- --max-mean-error 0.1 --max-amplitude-error 0.1 --max-frame-ratio 2)
+
+# The same with the phantom's default 4x4 partial volume. Measured: 0.087 mm, amplitudes
+# within 0.8-6.8%, worst frame 1.27x the mean.
+add_test(NAME segment_volume_default_phantom
+  COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume4 small "{}" 0,0,-42,0,0,42,9.25
+          -- --max-mean-error 0.1 --max-amplitude-error 0.1 --max-frame-ratio 2)
 
 # The seed's protocol: 13 slices of 8 mm at 20 mm, 1.8 x 2.5 mm pixels; 20 frames 40 ms
 # apart to keep the test short (the bench runs 60 frames at 10 ms). Control grids in mm
 # (20 -> 10): grids in voxels span 80-320 mm along the 20 mm slices and the registration
 # diverges (the template leaves the image). Same targets as above, NOT REACHED: measured
-# 0.60 mm mean, amplitudes 40-300% off, worst frame 2.09x the mean. Bounds guard that.
+# 0.33 mm mean (0.25 mm at the vertices within the slices), amplitudes 2-530% off (the
+# vertices between the slices follow their neighbours' offsets), worst frame 2.09x the mean.
+# The bounds guard that.
 add_test(NAME segment_slices_accuracy
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_slices seed
           "{\"image\": {\"frames\": 20, \"frame_interval_s\": 0.04}}" 0,0,-110,0,0,110,9.25
           --grid-start 20 --grid-final 10 --template-grid-start 20 --template-grid-final 10
-          -- --in-slices --max-mean-error 0.7 --max-amplitude-error 3.5 --max-frame-ratio 2.5)
-set_tests_properties(segment_volume_accuracy segment_slices_accuracy PROPERTIES TIMEOUT 900)
+          -- --in-slices --max-mean-error 0.4 --max-amplitude-error 6 --max-frame-ratio 2.5)
+set_tests_properties(segment_volume_accuracy segment_volume_default_phantom segment_slices_accuracy
+  PROPERTIES TIMEOUT 900)
