@@ -3,11 +3,13 @@
 //
 //   arteria-segment --series cine.nii.gz --cylinder 0,0,-42,0,0,42,9.25 --out seg
 //   arteria-segment --series cine.nii.gz --template-image t.nii.gz --template-mesh t.vtp --out seg
+//   arteria-segment --series cine.nii.gz --static s.nii.gz --seed 0,0,0 --out seg
 //
 // Writes surfaces.h5 (+ .xdmf), surface_NNN.vtp per frame, reference.nii.gz,
 // template.nii.gz, template_mesh.vtp, reference_mesh.vtp and reference_nodes.csv (the mesh on the
 // reference),
-// overlay/*.png, summary.json, config.json, log.txt.
+// overlay/*.png, summary.json, config.json, log.txt; in static mode also static_label.nii.gz and
+// static_mesh.vtp (the grown lumen and its surface, the template of the cine series).
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -20,6 +22,7 @@
 #include "segmentation/overlay.hpp"
 #include "segmentation/radius_profile.hpp"
 #include "segmentation/segment_series.hpp"
+#include "segmentation/static_segmentation.hpp"
 #include "segmentation/surface_check.hpp"
 
 using namespace arteria;
@@ -78,8 +81,9 @@ int main(int argc, char** argv) {
                "arteria-segment"};
   cli::CommonOptions common;
   cli::addCommonOptions(app, common);
-  fs::path series_path, template_image_path, template_mesh_path;
-  std::string cylinder_text, axis_text;
+  fs::path series_path, template_image_path, template_mesh_path, static_path;
+  std::string cylinder_text, axis_text, seed_text;
+  GrowOptions grow;
   SegmentationOptions options;
   RegistrationOptions& reg = options.frame_registration;
   bool no_intensity = false;
@@ -99,6 +103,19 @@ int main(int argc, char** argv) {
   timg->needs(tmesh);
   tmesh->needs(timg);
   cyl->excludes(timg)->excludes(tmesh);
+  auto* stat = app.add_option("--static", static_path,
+                              "Static 3D contrast image: its lumen, grown from --seed, is the template")
+                   ->type_name("FILE");
+  auto* seed = app.add_option("--seed", seed_text, "Seed point inside the lumen of --static, LPS mm")
+                   ->type_name("x,y,z");
+  stat->needs(seed);
+  seed->needs(stat);
+  stat->excludes(cyl)->excludes(timg)->excludes(tmesh);
+  app.add_option("--seed-radius-mm", grow.seed_radius_mm, "Static mode: radius of the initial ball (mm)");
+  app.add_option("--grow-step-mm", grow.growth_step_mm, "Static mode: growth per iteration (mm)");
+  app.add_option("--grow-iterations", grow.max_iterations, "Static mode: at most this many growth iterations");
+  app.add_option("--grow-registrations", grow.registration_passes,
+                 "Static mode: registrations placing the grown region's edge (0: none)");
   app.add_option("--axis", axis_text,
                  "Axis radii are reported against (default: the cylinder's, or fitted to the mesh)")
       ->type_name("x0,y0,z0,x1,y1,z1");
@@ -120,9 +137,8 @@ int main(int argc, char** argv) {
                  "Template registration first control grid spacing (mm; negative: voxels)");
   app.add_option("--template-grid-final", options.template_registration.grid_final,
                  "Template registration final control grid spacing (mm; negative: voxels)");
-  bool frames_full = false;
-  app.add_flag("--frames-full-motion", frames_full,
-               "Cylinder mode: keep the axial part of the motion to each frame too (default: radial only)");
+  app.add_flag("--frames-radial-only", options.frames_radial_only,
+               "Cylinder mode: keep only the radial part of the motion to each frame (default: all)");
   app.add_option("--wall-mm", options.template_image.wall_mm, "Template wall thickness (mm); also the refinement's");
   bool no_refine = false;
   SurfaceRefineOptions& refine = options.refine;
@@ -140,14 +156,17 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
 
   return cli::runTool(app, argc, argv, [&] {
-    if (cylinder_text.empty() && template_image_path.empty())
-      throw InvalidOption("--cylinder", "give --cylinder or --template-image with --template-mesh");
+    if (cylinder_text.empty() && template_image_path.empty() && static_path.empty())
+      throw InvalidOption("--cylinder", "give --cylinder, --template-image with --template-mesh, "
+                                        "or --static with --seed");
     options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
     options.template_radial_only = !template_full;
-    options.frames_radial_only = !frames_full;
     refine.enabled = !no_refine;
     refine.wall_mm = options.template_image.wall_mm;
     if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);
+    if (auto p = grow.validate(); !p.empty()) throw InvalidOption("grow", p);
+    const LumenSurfaceOptions surface_options{options.template_mesh.edge_mm};
+    if (auto p = surface_options.validate(); !p.empty()) throw InvalidOption("--edge-mm", p);
 
     // Every input is read and checked before DIR is touched.
     ImageSeries series = readSeries(series_path);
@@ -158,7 +177,15 @@ int main(int argc, char** argv) {
     Cylinder cylinder;
     ImageF template_image;
     TriangleMesh template_mesh;
-    if (!cylinder_text.empty()) {
+    GrowResult grown;
+    if (!static_path.empty()) {
+      // The static image and its grown lumen's surface stand for the user's template pair;
+      // growing is part of checking the input, so a seed that grows nothing leaves no DIR.
+      const Vec3 seed_mm = parsePoint(seed_text, "--seed");
+      template_image = readImage(static_path);
+      grown = growLumen(template_image, seed_mm, grow, static_path.string());
+      template_mesh = lumenSurface(grown.fraction, surface_options);
+    } else if (!cylinder_text.empty()) {
       cylinder = Cylinder::parse(cylinder_text);
       requireCylinderInside(cylinder, series.geometry(), series_path.string());
     } else {
@@ -180,6 +207,16 @@ int main(int argc, char** argv) {
     run.config["cylinder"] = cylinder_text;
     run.config["template_image"] = template_image_path.string();
     run.config["template_mesh"] = template_mesh_path.string();
+    run.config["static"] = static_path.string();
+    run.config["seed"] = seed_text;
+    run.config["grow"] = {{"seed_radius_mm", grow.seed_radius_mm},
+                          {"growth_step_mm", grow.growth_step_mm},
+                          {"shell_mm", grow.shell_mm},
+                          {"max_iterations", grow.max_iterations},
+                          {"registration_passes", grow.registration_passes},
+                          {"template_smoothing_mm", grow.template_smoothing_mm},
+                          {"band_mm", grow.band_mm},
+                          {"registration", registrationJson(grow.registration)}};
     run.config["frame_ref"] = options.reference_frame;
     run.config["frame_registration"] = registrationJson(options.frame_registration);
     run.config["template_registration"] = registrationJson(options.template_registration);
@@ -210,6 +247,29 @@ int main(int argc, char** argv) {
             ? segmentSeries(series, template_image, template_mesh, options, run.progress())
             : segmentSeries(series, cylinder, options, run.progress());
     run.endProgress();
+    // Written once the whole pipeline has succeeded, as every other output.
+    if (!static_path.empty()) {
+      const GrowSummary& gs = grown.summary;
+      log->info("static: grown from {} to {} voxels in {} iterations ({}), lumen {:.4g}, background {:.4g}; "
+                "lumen surface {} nodes, {} triangles",
+                gs.seed_voxels, gs.voxels, gs.iterations, gs.stopped_growing ? "stopped" : "iteration limit",
+                gs.lumen_level, gs.background_level, template_mesh.points.size(), template_mesh.cells.size());
+      ImageF label(grown.label.geometry, 1, 0.0f);
+      for (std::size_t v = 0; v < label.data.size(); ++v) label.data[v] = grown.label.data[v];
+      writeImage(run.file("static_label.nii.gz"), label, {PixelType::UInt8});
+      writeSurface(run.file("static_mesh.vtp"), template_mesh);
+      nlohmann::json regs = nlohmann::json::array();
+      for (const auto& r : gs.registrations) regs.push_back(summaryJson(r));
+      run.summary["static"] = {{"seed_voxels", gs.seed_voxels},
+                               {"voxels", gs.voxels},
+                               {"iterations", gs.iterations},
+                               {"stopped_growing", gs.stopped_growing},
+                               {"lumen_level", gs.lumen_level},
+                               {"background_level", gs.background_level},
+                               {"registrations", regs},
+                               {"mesh_nodes", template_mesh.points.size()},
+                               {"mesh_triangles", template_mesh.cells.size()}};
+    }
     const SegmentationSummary& s = result.summary;
     log->info("reference {:.2f} s, template {:.2f} s, frames {:.2f} s, refinement {:.2f} s",
               s.reference_time_s, s.template_time_s, s.frames_time_s, s.refine_time_s);

@@ -59,10 +59,11 @@ struct SegmentationOptions {
   // and compresses the mesh ~30 mm along the tube (docs/segmentation.md); the radial part is
   // the shape information.
   bool template_radial_only = true;
-  // Cylinder mode, step 3: the same for the motion from the reference to each frame (on a
-  // straight tube the axial part slides and bunches the mesh where the tube has no feature;
-  // the phantom's wall moves radially).
-  bool frames_radial_only = true;
+  // Cylinder mode, step 3: the same for the motion from the reference to each frame. Off:
+  // with the refinement placing the edge, the full motion measured the pulsation amplitude
+  // better on the phantom (docs/segmentation.md, ablations), and real vessels move along
+  // their axis too.
+  bool frames_radial_only = false;
 
   // Sub-voxel refinement of every surface against its own image (the reference mesh
   // against the reference, each frame's carried mesh against the frame): each vertex moves
