@@ -137,8 +137,9 @@ int main(int argc, char** argv) {
                  "Template registration first control grid spacing (mm; negative: voxels)");
   app.add_option("--template-grid-final", options.template_registration.grid_final,
                  "Template registration final control grid spacing (mm; negative: voxels)");
-  app.add_flag("--frames-radial-only", options.frames_radial_only,
-               "Cylinder mode: keep only the radial part of the motion to each frame (default: all)");
+  bool frames_full = false;
+  app.add_flag("--frames-full-motion", frames_full,
+               "Cylinder mode: keep the axial part of the motion to each frame too (default: radial only)");
   app.add_option("--wall-mm", options.template_image.wall_mm, "Template wall thickness (mm); also the refinement's");
   bool no_refine = false;
   SurfaceRefineOptions& refine = options.refine;
@@ -161,6 +162,7 @@ int main(int argc, char** argv) {
                                         "or --static with --seed");
     options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
     options.template_radial_only = !template_full;
+    options.frames_radial_only = !frames_full;
     refine.enabled = !no_refine;
     refine.wall_mm = options.template_image.wall_mm;
     if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);

@@ -59,11 +59,11 @@ struct SegmentationOptions {
   // and compresses the mesh ~30 mm along the tube (docs/segmentation.md); the radial part is
   // the shape information.
   bool template_radial_only = true;
-  // Cylinder mode, step 3: the same for the motion from the reference to each frame. Off:
-  // with the refinement placing the edge, the full motion measured the pulsation amplitude
-  // better on the phantom (docs/segmentation.md, ablations), and real vessels move along
-  // their axis too.
-  bool frames_radial_only = false;
+  // Cylinder mode, step 3: the same for the motion from the reference to each frame. On a
+  // straight tube the axial part slides the mesh where nothing holds it (near the tube's
+  // ends); with it the stiffness estimated downstream was off by 76% in the strapped end
+  // region of the phantom, radial-only within 5% everywhere (docs/segmentation.md).
+  bool frames_radial_only = true;
 
   // Sub-voxel refinement of every surface against its own image (the reference mesh
   // against the reference, each frame's carried mesh against the frame): each vertex moves
