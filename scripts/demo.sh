@@ -27,33 +27,12 @@ echo "== 3/4 segmentation: template cylinder registered through every frame"
 
 echo "== 4/4 estimation: ROUKF over the wall model, one region file from the phantom's regions"
 # Wall regions as the phantom defines them (axial extents along its straight axis).
-$py - "$out/phantom/truth.json" "$out/segment/surfaces.h5" "$out/regions.csv" <<'PY'
-import json, sys
-import h5py
-truth = json.load(open(sys.argv[1]))
-half = truth["options"]["tube"]["length_mm"] / 2
-with h5py.File(sys.argv[2], "r") as f:
-    z = f["points"][0, :, 2]
-regions = truth["regions"]
-with open(sys.argv[3], "w") as out:
-    out.write("region\n")
-    for zi in z:
-        s = zi + half  # arc length from the inlet: the tube's midpoint is at the origin
-        k = next((r["index"] for r in regions if r["start_mm"] <= s < r["end_mm"]),
-                 0 if s < regions[0]["start_mm"] else regions[-1]["index"])
-        out.write(f"{k + 1}\n")
-PY
+$py "$root/scripts/phantom_regions.py" regions "$out/phantom/truth.json" "$out/segment/surfaces.h5" \
+  "$out/regions.csv"
 "$bin/arteria-estimate" --surfaces "$out/segment/surfaces.h5" --pressure "$out/phantom/pressure.csv" \
   --region-file "$out/regions.csv" --model wall --out "$out/estimate"
 
-$py - "$out" <<'PY'
-import json, os, sys
-out = sys.argv[1]
-truth = json.load(open(os.path.join(out, "phantom", "truth.json")))["regions"]
-est = json.load(open(os.path.join(out, "estimate", "summary.json")))["regions"]
-print("\nregion   E estimated [MPa]   2-sd band [MPa]     E true [MPa]   error")
-for r, t in zip(est, truth):
-    lo, hi = r["E_2sd_band_MPa"]
-    print(f"{r['region']:6d}   {r['E_MPa']:17.3f}   [{lo:6.3f}, {hi:6.3f}]   {t['E_MPa']:12.3f}   {100 * (r['E_MPa'] / t['E_MPa'] - 1):+5.1f}%")
-print(f"\nresults in {out}: segment/overlay/*.png, estimate/estimation.png, pvtest/")
-PY
+echo
+$py "$root/scripts/phantom_regions.py" compare "$out/phantom/truth.json" "$out/estimate/summary.json"
+echo
+echo "results in $out: segment/overlay/*.png, estimate/estimation.png, pvtest/"
