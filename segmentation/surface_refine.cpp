@@ -321,15 +321,18 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     });
     // The first pass searches the whole range; later ones correct what is left (a third).
     const double range = pass == 0 ? o.max_offset_mm : std::max(0.5, o.max_offset_mm / 3);
+    // The wall's level, from the neighbourhood (median: the vertices that cannot tell it
+    // from the band's width do not pull it), is fixed for the final fit of each vertex.
+    // (Measuring it on the first pass only and keeping it was 20% faster but put the
+    // strapped region's amplitude 1.4 points further off.)
     std::vector<VertexFit> fit(nv);
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) { fit[v] = fitVertex(samples[v], response[v], o, range); });
-    // The wall's level, from the neighbourhood (median: the vertices that cannot tell it
-    // from the band's width do not pull it), fixed for the final fit of each vertex.
     std::vector<double> ok(nv), level(nv);
     for (std::size_t v = 0; v < nv; ++v) level[v] = fit[v].wall_level, ok[v] = fit[v].ok;
     const std::vector<double> wall_level = medianOverSurface(current.points, level, ok, 2 * o.patch_mm);
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
-      if (std::isfinite(wall_level[v])) fit[v] = fitVertex(samples[v], response[v], o, range, wall_level[v]);
+      fit[v] = std::isfinite(wall_level[v]) ? fitVertex(samples[v], response[v], o, range, wall_level[v])
+                                            : VertexFit{};
     });
     std::vector<double> offset(nv);
     for (std::size_t v = 0; v < nv; ++v) offset[v] = fit[v].offset, ok[v] = fit[v].ok;

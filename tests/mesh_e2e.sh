@@ -46,14 +46,16 @@ phantom)
   [ $? -eq 2 ] && grep -q "frame" "$work/err" || fail "bad frame: $(cat "$work/err")"
   ;;
 segment)
-  # A real segmentation: arteria-segment on the phantom's cine series. Its open ends are
-  # not planar, so they are clipped (and without clips the tool says so).
+  # A real segmentation: arteria-segment on the phantom's cine series. In cylinder mode its
+  # nodes move radially only, so its open ends stay planar and mesh as they are; clipped
+  # ends must mesh too. (A non-planar rim is refused: vessel_surface_test.cpp.)
   segment=$(dirname "$mesh")/arteria-segment
   "$phantom" --out "$work/ph" --quiet || fail "arteria-phantom exit $?"
   "$segment" --series "$work/ph/cine.nii.gz" --cylinder 0,0,-42,0,0,42,9.25 --out "$work/seg" --quiet \
     || fail "arteria-segment exit $?"
-  "$mesh" --surface "$work/seg/surfaces.h5" --frame 0 --out "$work/raw" --quiet 2> "$work/err"
-  [ $? -eq 2 ] && grep -q "is not planar" "$work/err" || fail "unclipped segmentation: $(cat "$work/err")"
+  "$mesh" --surface "$work/seg/surfaces.h5" --frame 0 --out "$work/raw" --quiet --size-min 1.5 --size-max 3 \
+    2> "$work/err" || fail "unclipped segmentation: $(cat "$work/err")"
+  "$py" "$src/tests/oracles/mesh_volume_check.py" "$work/raw" --generic || fail "oracle (unclipped)"
   "$mesh" --surface "$work/seg/surfaces.h5" --frame 0 --out "$work/out" --quiet --size-min 1.5 --size-max 3 \
     --clip-inlet 5 --clip-outlet 50 || fail "arteria-mesh on the segmentation exit $?"
   "$py" "$src/tests/oracles/mesh_volume_check.py" "$work/out" --generic || fail "oracle"
