@@ -11,31 +11,16 @@
 #include <sstream>
 
 #include "core/error.hpp"
+#include "registration/node_multigrid.hpp"
 
 namespace arteria {
 namespace {
 
+using registration_detail::deterministicSum;
+using registration_detail::dot;
 using Clock = std::chrono::steady_clock;
 double secondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
-}
-
-// Sum of f(i) for i in [0, n) in fixed chunks summed in a fixed order: the same bits at any
-// thread count.
-template <class F>
-double deterministicSum(std::size_t n, F&& f) {
-  constexpr std::size_t chunk = 4096;
-  const std::size_t chunks = (n + chunk - 1) / chunk;
-  std::vector<double> partial(chunks, 0.0);
-  tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
-    double s = 0;
-    const std::size_t end = std::min(n, (c + 1) * chunk);
-    for (std::size_t i = c * chunk; i < end; ++i) s += f(i);
-    partial[c] = s;
-  });
-  double total = 0;
-  for (double p : partial) total += p;
-  return total;
 }
 
 // Per-axis interpolation tables of one level: working voxel -> lower control node and
@@ -254,68 +239,134 @@ class LevelProblem {
   }
   double intensityScale() const { return sigma_; }
 
-  // Tᵀr and the node-block diagonal of TᵀT.
-  void assembleGradient(std::vector<double>& b, std::vector<double>& diag_blocks) const {
-    const int B = unknowns_;
-    b.assign(size(), 0.0);
-    diag_blocks.assign(node_count_ * B * B, 0.0);
-    forVoxelsBySlab([&](std::size_t v, const std::size_t* nodes, const double* w, int corners) {
-      const float* a = &rows_[v * B];
-      const double r = residual_[v];
-      for (int c = 0; c < corners; ++c) {
-        double* bn = &b[nodes[c] * B];
-        double* dn = &diag_blocks[nodes[c] * B * B];
-        const double w2 = w[c] * w[c];
-        for (int p = 0; p < B; ++p) {
-          bn[p] += w[c] * a[p] * r;
-          for (int q = 0; q < B; ++q) dn[p * B + q] += w2 * a[p] * a[q];
-        }
-      }
-    });
+  // TᵀT in stored node blocks (node_multigrid.hpp) on the grid given by `axes`/`nodes`
+  // (this level's control grid, or a coarser nested grid of the multigrid hierarchy:
+  // trilinear weights of the coarse grid are exactly P applied to the fine ones, so this
+  // is the Galerkin coarse data term), and Tᵀr into `rhs` if given.
+  //
+  // Per control cell the contributions are Σ_v w_c1(v) w_c2(v) a aᵀ; the weights factor
+  // per axis, so the sums are accumulated axis by axis over the three distinct products
+  // per axis ((1−t)², (1−t)t, t²): ~40 flops per voxel instead of 8×8 B×B outer products.
+  // Cells run in slabs along the outermost axis, two colours (slabs of one colour share
+  // no node), each slab sequential: the same sums at any thread count.
+  void assembleSystem(const std::array<AxisTable, 3>& axes, const std::array<int, 3>& nodes,
+                      std::vector<float>& blocks, std::vector<double>* rhs) const {
+    const int B = unknowns_, BB = B * B, K = B * (B + 1) / 2;
+    const std::size_t count = std::size_t(nodes[0]) * nodes[1] * nodes[2];
+    blocks.assign(count * registration_detail::kStoredOffsets * BB, 0.0f);
+    if (rhs) rhs->assign(count * B, 0.0);
+    int pair_index[4][4];
+    for (int p = 0, idx = 0; p < B; ++p)
+      for (int q = p; q < B; ++q) pair_index[p][q] = pair_index[q][p] = idx++;
+    std::array<std::vector<int>, 3> begin;  // first voxel of each cell per axis
+    std::array<int, 3> cells, corners;
+    for (int a = 0; a < 3; ++a) {
+      cells[a] = std::max(nodes[a] - 1, 1);
+      corners[a] = nodes[a] > 1 ? 2 : 1;
+      begin[a].assign(cells[a] + 1, axes[a].voxels);
+      for (int v = axes[a].voxels - 1; v >= 0; --v) begin[a][axes[a].cell[v]] = v;
+      for (int c = cells[a] - 1; c >= 0; --c) begin[a][c] = std::min(begin[a][c], begin[a][c + 1]);
+    }
+    const auto& g = level_.working;
+    const int slab_axis = slab_axis_;
+    const int inner_axis = slab_axis == 2 ? 1 : 2;  // in 2D the "inner" axis z has one cell
+    const std::size_t sy = nodes[0], sz = std::size_t(nodes[0]) * nodes[1];
+    for (int colour = 0; colour < 2; ++colour) {
+      const int slabs = (cells[slab_axis] - colour + 1) / 2;
+      tbb::parallel_for(0, slabs, [&](int s_idx) {
+        std::array<int, 3> cell{0, 0, 0};
+        cell[slab_axis] = 2 * s_idx + colour;
+        double sxyz[3][3][3][10], sxy[3][3][10], sx[3][10];
+        double gxyz[2][2][2][4], gxy[2][2][4], gx[2][4];
+        for (cell[inner_axis] = 0; cell[inner_axis] < cells[inner_axis]; ++cell[inner_axis])
+          for (cell[0] = 0; cell[0] < cells[0]; ++cell[0]) {
+            std::fill(&sxyz[0][0][0][0], &sxyz[0][0][0][0] + 270, 0.0);
+            std::fill(&gxyz[0][0][0][0], &gxyz[0][0][0][0] + 32, 0.0);
+            bool any = false;
+            for (int k = begin[2][cell[2]]; k < begin[2][cell[2] + 1]; ++k) {
+              std::fill(&sxy[0][0][0], &sxy[0][0][0] + 90, 0.0);
+              std::fill(&gxy[0][0][0], &gxy[0][0][0] + 16, 0.0);
+              for (int j = begin[1][cell[1]]; j < begin[1][cell[1] + 1]; ++j) {
+                std::fill(&sx[0][0], &sx[0][0] + 30, 0.0);
+                std::fill(&gx[0][0], &gx[0][0] + 8, 0.0);
+                bool row_any = false;
+                for (int i = begin[0][cell[0]]; i < begin[0][cell[0] + 1]; ++i) {
+                  const std::size_t v = g.linearIndex(i, j, k);
+                  if (!valid_[v]) continue;
+                  row_any = true;
+                  const float* a = &rows_[v * B];
+                  const double t = axes[0].t[i], w[2] = {1 - t, t};
+                  const double pw[3] = {w[0] * w[0], w[0] * w[1], w[1] * w[1]};
+                  double q[10];
+                  for (int p = 0, idx = 0; p < B; ++p)
+                    for (int r = p; r < B; ++r) q[idx++] = double(a[p]) * a[r];
+                  for (int x = 0; x < 3; ++x)
+                    for (int e = 0; e < K; ++e) sx[x][e] += pw[x] * q[e];
+                  if (rhs) {
+                    const double res = residual_[v];
+                    for (int x = 0; x < 2; ++x)
+                      for (int p = 0; p < B; ++p) gx[x][p] += w[x] * a[p] * res;
+                  }
+                }
+                if (!row_any) continue;
+                any = true;
+                const double t = axes[1].t[j], w[2] = {1 - t, t};
+                const double pw[3] = {w[0] * w[0], w[0] * w[1], w[1] * w[1]};
+                for (int y = 0; y < 3; ++y)
+                  for (int x = 0; x < 3; ++x)
+                    for (int e = 0; e < K; ++e) sxy[y][x][e] += pw[y] * sx[x][e];
+                for (int y = 0; y < 2; ++y)
+                  for (int x = 0; x < 2; ++x)
+                    for (int p = 0; p < B; ++p) gxy[y][x][p] += w[y] * gx[x][p];
+              }
+              const double t = axes[2].t[k], w[2] = {1 - t, t};
+              const double pw[3] = {w[0] * w[0], w[0] * w[1], w[1] * w[1]};
+              for (int z = 0; z < 3; ++z)
+                for (int y = 0; y < 3; ++y)
+                  for (int x = 0; x < 3; ++x)
+                    for (int e = 0; e < K; ++e) sxyz[z][y][x][e] += pw[z] * sxy[y][x][e];
+              for (int z = 0; z < 2; ++z)
+                for (int y = 0; y < 2; ++y)
+                  for (int x = 0; x < 2; ++x)
+                    for (int p = 0; p < B; ++p) gxyz[z][y][x][p] += w[z] * gxy[y][x][p];
+            }
+            if (!any) continue;
+            // Scatter: corner pair (c1, c2) with c2 − c1 a stored (forward) offset.
+            const std::size_t base = cell[2] * sz + cell[1] * sy + cell[0];
+            for (int z1 = 0; z1 < corners[2]; ++z1)
+              for (int y1 = 0; y1 < corners[1]; ++y1)
+                for (int x1 = 0; x1 < corners[0]; ++x1) {
+                  const std::size_t n1 = base + z1 * sz + y1 * sy + x1;
+                  if (rhs)
+                    for (int p = 0; p < B; ++p) (*rhs)[n1 * B + p] += gxyz[z1][y1][x1][p];
+                  for (int z2 = 0; z2 < corners[2]; ++z2)
+                    for (int y2 = 0; y2 < corners[1]; ++y2)
+                      for (int x2 = 0; x2 < corners[0]; ++x2) {
+                        const int o = 9 * (z2 - z1 + 1) + 3 * (y2 - y1 + 1) + (x2 - x1 + 1);
+                        if (o < 13) continue;
+                        const double* e = sxyz[z1 + z2][y1 + y2][x1 + x2];
+                        float* blk = &blocks[(n1 * registration_detail::kStoredOffsets + o - 13) * BB];
+                        for (int p = 0; p < B; ++p)
+                          for (int r = 0; r < B; ++r)
+                            blk[p * B + r] += static_cast<float>(e[pair_index[p][r]]);
+                      }
+                }
+          }
+      });
+    }
   }
 
-  // y = TᵀT x (matrix-free).
-  void applyData(const std::vector<double>& x, std::vector<double>& y) const {
-    const int B = unknowns_;
-    y.assign(size(), 0.0);
-    forVoxelsBySlab([&](std::size_t v, const std::size_t* nodes, const double* w, int corners) {
-      const float* a = &rows_[v * B];
-      double t = 0;
-      for (int c = 0; c < corners; ++c) {
-        const double* xn = &x[nodes[c] * B];
-        double s = 0;
-        for (int p = 0; p < B; ++p) s += a[p] * xn[p];
-        t += w[c] * s;
-      }
-      for (int c = 0; c < corners; ++c) {
-        double* yn = &y[nodes[c] * B];
-        const double wt = w[c] * t;
-        for (int p = 0; p < B; ++p) yn[p] += wt * a[p];
-      }
-    });
+  // Per-axis interpolation tables of a grid nested in this level's control grid,
+  // `factor` times coarser per axis.
+  std::array<AxisTable, 3> axesFor(const std::array<int, 3>& nodes,
+                                   const std::array<int, 3>& factor) const {
+    std::array<AxisTable, 3> axes;
+    for (int a = 0; a < 3; ++a)
+      axes[a] = makeAxis(level_.working.size[a], nodes[a], level_.spacing[a] * factor[a]);
+    return axes;
   }
-
-  // TᵀT in node blocks: for node n and stencil offset o (27), a B×B block.
-  std::vector<double> assembleBlocks() const {
-    const int B = unknowns_;
-    std::vector<double> blocks(node_count_ * 27 * B * B, 0.0);
-    forVoxelsBySlab([&](std::size_t v, const std::size_t* nodes, const double* w, int corners,
-                        const int* bits) {
-      const float* a = &rows_[v * B];
-      for (int c1 = 0; c1 < corners; ++c1)
-        for (int c2 = 0; c2 < corners; ++c2) {
-          const int dx = (bits[c2] & 1) - (bits[c1] & 1);
-          const int dy = ((bits[c2] >> 1) & 1) - ((bits[c1] >> 1) & 1);
-          const int dz = ((bits[c2] >> 2) & 1) - ((bits[c1] >> 2) & 1);
-          const int o = (dz + 1) * 9 + (dy + 1) * 3 + (dx + 1);
-          double* blk = &blocks[(nodes[c1] * 27 + o) * B * B];
-          const double ww = w[c1] * w[c2];
-          for (int p = 0; p < B; ++p)
-            for (int q = 0; q < B; ++q) blk[p * B + q] += ww * a[p] * a[q];
-        }
-    });
-    return blocks;
-  }
+  const std::array<AxisTable, 3>& axes() const { return axis_; }
+  const std::array<int, 3>& nodes() const { return level_.nodes; }
 
   // The regulariser's node matrix ΔᵀΔ (row-major, scalar per node) and its mean diagonal.
   const Eigen::SparseMatrix<double, Eigen::RowMajor>& laplacianSquared() const { return lap2_; }
@@ -364,48 +415,6 @@ class LevelProblem {
           if (w == 0) continue;
           f(base + dz * sz + dy * sy + dx, w, dx | (dy << 1) | (dz << 2));
         }
-  }
-
-  // Visits every valid voxel with its corner nodes and weights. Slabs of control cells
-  // along the outermost axis run in two colours (even, then odd): slabs of one colour
-  // share no node, so they scatter without locks, and each node's sums happen in the same
-  // order at any thread count.
-  template <class F>
-  void forVoxelsBySlab(F&& f) const {
-    const auto& g = level_.working;
-    const AxisTable& sa = axis_[slab_axis_];
-    const int slabs = std::max(sa.nodes - 1, 1);
-    for (int colour = 0; colour < 2; ++colour) {
-      const int count = (slabs - colour + 1) / 2;
-      tbb::parallel_for(0, count, [&](int s_idx) {
-        const int slab = 2 * s_idx + colour;
-        std::size_t nodes[8];
-        double w[8];
-        int bits[8];
-        for (int z = 0; z < sa.voxels; ++z) {
-          if (sa.cell[z] != slab) continue;
-          const int kmin = slab_axis_ == 2 ? z : 0, kmax = slab_axis_ == 2 ? z + 1 : g.size[2];
-          const int jmin = slab_axis_ == 1 ? z : 0, jmax = slab_axis_ == 1 ? z + 1 : g.size[1];
-          for (int k = kmin; k < kmax; ++k)
-            for (int j = jmin; j < jmax; ++j)
-              for (int i = 0; i < g.size[0]; ++i) {
-                const std::size_t v = g.linearIndex(i, j, k);
-                if (!valid_[v]) continue;
-                int corners = 0;
-                forCorners(i, j, k, [&](std::size_t n, double wt, int b) {
-                  nodes[corners] = n;
-                  w[corners] = wt;
-                  bits[corners++] = b;
-                });
-                if constexpr (std::is_invocable_v<F, std::size_t, const std::size_t*,
-                                                  const double*, int, const int*>)
-                  f(v, nodes, w, corners, bits);
-                else
-                  f(v, nodes, w, corners);
-              }
-        }
-      });
-    }
   }
 
   void buildWorkingImages(const ImageF& reference, const ImageF& floating,
@@ -506,55 +515,91 @@ class LevelProblem {
   double lap2_diag_mean_ = 1.0;
 };
 
-double dot(const std::vector<double>& a, const std::vector<double>& b) {
-  return deterministicSum(a.size(), [&](std::size_t i) { return a[i] * b[i]; });
-}
-
 // Solves (TᵀT + λ ΔᵀΔ⊗W + εI) δ = rhs for one level's iterations.
 class LevelSolver {
  public:
   LevelSolver(const LevelProblem& problem, const RegistrationOptions& options)
-      : p_(problem), options_(options) {
-    const bool small = static_cast<long>(problem.size()) <= options.direct_max_unknowns;
-    direct_ = options.solver == LinearSolver::Cholmod ||
-              (options.solver == LinearSolver::Auto && small);
-  }
+      : p_(problem),
+        options_(options),
+        direct_(options.solver == LinearSolver::Cholmod ||
+                (options.solver == LinearSolver::Auto &&
+                 static_cast<long>(problem.size()) <= options.direct_max_unknowns)),
+        multigrid_(!direct_ && options.preconditioner == PcgPreconditioner::Multigrid),
+        hierarchy_(problem.nodes(), problem.unknowns(), problem.laplacianSquared(),
+                   multigrid_ ? 64 : 1) {}
   const char* name() const { return direct_ ? "cholmod" : "pcg"; }
+  const char* preconditioner() const {
+    return direct_ ? "" : multigrid_ ? "multigrid" : "block-jacobi";
+  }
+  int multigridLevels() const { return multigrid_ ? hierarchy_.levels() : 0; }
+
+  // TᵀT (on every multigrid level) and Tᵀr at the current linearisation.
+  void assemble(std::vector<double>& rhs) {
+    p_.assembleSystem(p_.axes(), p_.nodes(), hierarchy_.op(0).blocks, &rhs);
+    for (int m = 1; m < hierarchy_.levels(); ++m)
+      p_.assembleSystem(p_.axesFor(hierarchy_.nodes(m), hierarchy_.spacingFactor(m)),
+                        hierarchy_.nodes(m), hierarchy_.op(m).blocks, nullptr);
+  }
+  // Mean diagonal of TᵀT over the spatial unknowns (the scale of λ and ε).
+  double meanDataDiagonal() const {
+    const auto& op = hierarchy_.op(0);
+    const int B = op.unknowns, dims = p_.dims();
+    const double sum = deterministicSum(op.nodeCount(), [&](std::size_t n) {
+      const float* self = &op.blocks[n * registration_detail::kStoredOffsets * B * B];
+      double s = 0;
+      for (int c = 0; c < dims; ++c) s += self[c * B + c];
+      return s;
+    });
+    return sum / (op.nodeCount() * dims);
+  }
+  void setRegularisation(double lambda, double epsilon) {
+    std::array<double, 4> weight{};
+    for (int c = 0; c < p_.unknowns(); ++c) weight[c] = p_.componentWeight(c);
+    hierarchy_.setRegularisation(lambda, epsilon, weight);
+  }
 
   // Returns PCG iterations used (0 for CHOLMOD).
-  int solve(double lambda, double epsilon, const std::vector<double>& diag_blocks,
-            const std::vector<double>& rhs, std::vector<double>& delta) {
-    return direct_ ? solveDirect(lambda, epsilon, rhs, delta)
-                   : solvePcg(lambda, epsilon, diag_blocks, rhs, delta);
+  int solve(const std::vector<double>& rhs, std::vector<double>& delta) {
+    if (direct_) return solveDirect(rhs, delta);
+    hierarchy_.finalise();
+    const auto& op = hierarchy_.op(0);
+    if (multigrid_)
+      return registration_detail::conjugateGradients(
+          op, rhs, delta, options_.pcg_relative_tolerance, options_.pcg_max_iterations,
+          [&](const std::vector<double>& r, std::vector<double>& z) {
+            hierarchy_.vcycle(r, z, options_.multigrid_sweeps);
+          });
+    return registration_detail::conjugateGradients(
+        op, rhs, delta, options_.pcg_relative_tolerance, options_.pcg_max_iterations,
+        [&](const std::vector<double>& r, std::vector<double>& z) { hierarchy_.blockJacobi(r, z); });
   }
 
  private:
-  int solveDirect(double lambda, double epsilon, const std::vector<double>& rhs,
-                  std::vector<double>& delta) {
-    const int B = p_.unknowns();
-    const std::size_t nn = p_.nodeCount();
-    const std::vector<double> blocks = p_.assembleBlocks();
+  int solveDirect(const std::vector<double>& rhs, std::vector<double>& delta) {
+    const auto& op = hierarchy_.op(0);
+    const int B = op.unknowns;
+    const std::size_t nn = op.nodeCount();
     std::vector<Eigen::Triplet<double>> trip;
-    trip.reserve(nn * 14 * B * B);
+    trip.reserve(nn * registration_detail::kStoredOffsets * B * B);
+    // Lower triangle: the forward block (n, o) holds A(n, m) with m ≥ n; A(m, n) = its
+    // transpose.
     for (std::size_t n = 0; n < nn; ++n)
-      for (int o = 0; o < 27; ++o) {
-        const long m = p_.neighbour(n, o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1);
-        if (m < 0 || static_cast<std::size_t>(m) < n) continue;
-        const double* blk = &blocks[(n * 27 + o) * B * B];
+      for (int o = 13; o < 27; ++o) {
+        const long m = op.neighbour(n, o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1);
+        if (m < 0) continue;
+        const float* blk = &op.blocks[(n * registration_detail::kStoredOffsets + o - 13) * B * B];
         for (int r = 0; r < B; ++r)
           for (int c = 0; c < B; ++c)
             if (static_cast<std::size_t>(m) > n || r >= c)
               trip.emplace_back(m * B + r, n * B + c, blk[c * B + r]);
       }
-    const auto& lap2 = p_.laplacianSquared();
-    for (std::size_t n = 0; n < nn; ++n)
-      for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(lap2, n); it; ++it) {
-        if (static_cast<std::size_t>(it.col()) > n) continue;  // lower: row n >= col
-        for (int c = 0; c < B; ++c)
-          trip.emplace_back(n * B + c, it.col() * B + c,
-                            lambda * p_.componentWeight(c) * it.value() +
-                                (static_cast<std::size_t>(it.col()) == n ? epsilon : 0.0));
-      }
+    for (int c = 0; c < B; ++c) {
+      const auto& scalar = op.scalar[op.scalar_of_component[c]];
+      for (std::size_t n = 0; n < nn; ++n)
+        for (registration_detail::SparseRowMajor::InnerIterator it(scalar, n); it; ++it)
+          if (static_cast<std::size_t>(it.col()) <= n)
+            trip.emplace_back(n * B + c, it.col() * B + c, it.value());
+    }
     Eigen::SparseMatrix<double> a(p_.size(), p_.size());
     a.setFromTriplets(trip.begin(), trip.end());
     if (!analysed_) {
@@ -569,87 +614,10 @@ class LevelSolver {
     return 0;
   }
 
-  int solvePcg(double lambda, double epsilon, const std::vector<double>& diag_blocks,
-               const std::vector<double>& rhs, std::vector<double>& x) {
-    const int B = p_.unknowns();
-    const std::size_t nn = p_.nodeCount(), n = p_.size();
-    const auto& lap2 = p_.laplacianSquared();
-    // Node-block Jacobi preconditioner: inverse of each node's B×B diagonal block.
-    std::vector<double> inv(nn * B * B);
-    tbb::parallel_for(std::size_t{0}, nn, [&](std::size_t node) {
-      Eigen::MatrixXd blk = Eigen::Map<const Eigen::MatrixXd>(&diag_blocks[node * B * B], B, B);
-      const double l = lap2.coeff(node, node);
-      for (int c = 0; c < B; ++c) blk(c, c) += lambda * p_.componentWeight(c) * l + epsilon;
-      Eigen::Map<Eigen::MatrixXd>(&inv[node * B * B], B, B) = blk.llt().solve(Eigen::MatrixXd::Identity(B, B));
-    });
-    auto precondition = [&](const std::vector<double>& r, std::vector<double>& z) {
-      z.resize(n);
-      tbb::parallel_for(std::size_t{0}, nn, [&](std::size_t node) {
-        const double* m = &inv[node * B * B];
-        for (int p = 0; p < B; ++p) {
-          double s = 0;
-          for (int q = 0; q < B; ++q) s += m[q * B + p] * r[node * B + q];
-          z[node * B + p] = s;
-        }
-      });
-    };
-    // Where a node's cells hold many voxels (coarser grids at full resolution), the
-    // explicit 27-block rows are far cheaper to apply than the voxel loop.
-    const bool explicit_blocks = p_.voxelCount() > 16 * nn;
-    std::vector<double> blocks;
-    if (explicit_blocks) blocks = p_.assembleBlocks();
-    auto applyBlocks = [&](const std::vector<double>& v, std::vector<double>& y) {
-      y.assign(n, 0.0);
-      tbb::parallel_for(std::size_t{0}, nn, [&](std::size_t node) {
-        double* yn = &y[node * B];
-        for (int o = 0; o < 27; ++o) {
-          const long m = p_.neighbour(node, o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1);
-          if (m < 0) continue;
-          const double* blk = &blocks[(node * 27 + o) * B * B];
-          const double* vm = &v[m * B];
-          for (int r = 0; r < B; ++r)
-            for (int c = 0; c < B; ++c) yn[r] += blk[r * B + c] * vm[c];
-        }
-      });
-    };
-    auto apply = [&](const std::vector<double>& v, std::vector<double>& y) {
-      if (explicit_blocks)
-        applyBlocks(v, y);
-      else
-        p_.applyData(v, y);
-      p_.addRegulariser(lambda, v, y);
-      tbb::parallel_for(std::size_t{0}, n, [&](std::size_t i) { y[i] += epsilon * v[i]; });
-    };
-    x.assign(n, 0.0);
-    std::vector<double> r = rhs, z, q, ap;
-    precondition(r, z);
-    q = z;
-    double rz = dot(r, z);
-    const double stop = options_.pcg_relative_tolerance * std::sqrt(dot(rhs, rhs));
-    int it = 0;
-    while (it < options_.pcg_max_iterations) {
-      ++it;
-      apply(q, ap);
-      const double qap = dot(q, ap);
-      if (!(qap > 0)) break;
-      const double alpha = rz / qap;
-      tbb::parallel_for(std::size_t{0}, n, [&](std::size_t i) {
-        x[i] += alpha * q[i];
-        r[i] -= alpha * ap[i];
-      });
-      if (std::sqrt(dot(r, r)) <= stop) break;
-      precondition(r, z);
-      const double rz_new = dot(r, z);
-      const double beta = rz_new / rz;
-      rz = rz_new;
-      tbb::parallel_for(std::size_t{0}, n, [&](std::size_t i) { q[i] = z[i] + beta * q[i]; });
-    }
-    return it;
-  }
-
   const LevelProblem& p_;
   const RegistrationOptions& options_;
-  bool direct_ = false;
+  bool direct_ = false, multigrid_ = false;
+  registration_detail::NodeMultigrid hierarchy_;
   bool analysed_ = false;
   Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> cholmod_;
 };
@@ -736,6 +704,7 @@ std::string RegistrationOptions::validate() const {
   if (max_iterations < 1) return "max_iterations must be at least 1";
   if (!(pyramid_smoothing >= 0) || !(final_smoothing_mm >= 0)) return "smoothing must be >= 0";
   if (pcg_max_iterations < 1 || !(pcg_relative_tolerance > 0)) return "PCG limits must be positive";
+  if (multigrid_sweeps < 1) return "multigrid_sweeps must be at least 1";
   return {};
 }
 
@@ -746,8 +715,14 @@ std::string RegistrationSummary::briefReport() const {
   for (std::size_t l = 0; l < levels.size(); ++l) {
     const auto& L = levels[l];
     s << "level " << l << ": grid " << L.grid_spacing_mm.transpose() << " mm, " << L.nodes[0]
-      << "x" << L.nodes[1] << "x" << L.nodes[2] << " nodes, " << L.iterations << " iterations ("
-      << (L.converged ? "converged" : "not converged") << "), " << L.solver;
+      << "x" << L.nodes[1] << "x" << L.nodes[2] << " nodes, ";
+    if (L.solver.empty()) {
+      s << "skipped (no overlap)\n";
+      continue;
+    }
+    s << L.iterations << " iterations (" << (L.converged ? "converged" : "not converged")
+      << "), " << L.solver;
+    if (!L.preconditioner.empty()) s << "+" << L.preconditioner;
     if (L.solver_iterations) s << " " << L.solver_iterations << " its";
     s << ", rms " << (L.rms_residual.empty() ? 0.0 : L.rms_residual.front()) << " -> "
       << (L.rms_residual.empty() ? 0.0 : L.rms_residual.back()) << ", " << L.time_s << " s\n";
@@ -755,6 +730,10 @@ std::string RegistrationSummary::briefReport() const {
   s << "rms residual " << initial_rms_residual << " -> " << final_rms_residual << ", overlap "
     << overlap_fraction << ", " << (converged ? "converged" : "not converged") << ", " << time_s
     << " s";
+  if (overlap_lost)
+    s << "\nwarning: the overlap became empty at level " << overlap_lost_level
+      << " (the transform maps the reference outside the floating image or its mask); the"
+         " result is not a registration";
   return s.str();
 }
 
@@ -779,6 +758,16 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
   for (std::size_t l = 0; l < levels.size(); ++l) {
     const auto level_start = Clock::now();
     const Level& level = levels[l];
+    if (summary.overlap_lost) {  // nothing left to fit: carry the field to the final grid
+      values = prolongate(values, levels[l - 1], level, B);
+      LevelSummary skipped;
+      skipped.grid_spacing_mm = level.grid.spacing;
+      skipped.nodes = level.nodes;
+      skipped.working_size = level.working.size;
+      skipped.smoothing_mm = level.smoothing_mm;
+      summary.levels.push_back(skipped);
+      continue;
+    }
     LevelProblem problem(level, reference, floating, masks, initial, options);
     values = l == 0 ? std::vector<double>(problem.size(), 0.0)
                     : prolongate(values, levels[l - 1], level, B);
@@ -789,6 +778,8 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
     ls.working_size = level.working.size;
     ls.smoothing_mm = level.smoothing_mm;
     ls.solver = solver.name();
+    ls.preconditioner = solver.preconditioner();
+    ls.multigrid_levels = solver.multigridLevels();
 
     // Solver units: the intensity unknown is s/σ.
     std::vector<double> x = values;
@@ -798,13 +789,27 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
       if (problem.validCount() == 0)
         throw InvalidInput("floating image", "does not overlap the reference (or its mask)");
     }
+    // The previous level's field maps every sample out of F (or its mask): there is no
+    // data term left, so any further "convergence" would be meaningless.
+    auto overlapLost = [&] {
+      if (problem.validCount() > 0) return false;
+      summary.overlap_lost = true;
+      summary.overlap_lost_level = static_cast<int>(l);
+      return true;
+    };
+    if (overlapLost()) {
+      ls.rms_residual.push_back(rms);
+      ls.time_s = secondsSince(level_start);
+      summary.levels.push_back(ls);
+      continue;
+    }
     const double sigma = options.intensity ? problem.chooseIntensityScale() : 1.0;
     if (options.intensity) {
       for (std::size_t n = 0; n < problem.nodeCount(); ++n) x[n * B + dims] /= sigma;
       rms = problem.linearise(x);
     }
     ls.intensity_scale = options.intensity ? sigma : 0.0;
-    std::vector<double> rhs, diag, delta, reg;
+    std::vector<double> rhs, delta, reg;
     double lambda = 0, epsilon = 0;
     auto objective = [&](double r, const std::vector<double>& v) {
       reg.assign(v.size(), 0.0);
@@ -816,23 +821,19 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
                      "registration level " + std::to_string(l + 1) + "/" +
                          std::to_string(levels.size()));
       ls.rms_residual.push_back(rms);
-      problem.assembleGradient(rhs, diag);
+      solver.assemble(rhs);
       if (it == 0) {
-        double dsum = deterministicSum(problem.nodeCount(), [&](std::size_t n) {
-          double s = 0;
-          for (int c = 0; c < dims; ++c) s += diag[n * B * B + c * B + c];
-          return s;
-        });
-        const double d = dsum / (problem.nodeCount() * dims);
+        const double d = solver.meanDataDiagonal();
         const double dref = d > 0 ? d : 1.0;
         lambda = options.lambda * dref / problem.laplacianDiagonalMean();
         epsilon = 1e-6 * dref;
         ls.lambda_effective = lambda;
+        solver.setRegularisation(lambda, epsilon);
       }
       reg.assign(x.size(), 0.0);
       problem.addRegulariser(lambda, x, reg);
       for (std::size_t i = 0; i < rhs.size(); ++i) rhs[i] -= reg[i];
-      ls.solver_iterations += solver.solve(lambda, epsilon, diag, rhs, delta);
+      ls.solver_iterations += solver.solve(rhs, delta);
       double max_update = 0;
       for (std::size_t n = 0; n < problem.nodeCount(); ++n) {
         double u2 = 0;
@@ -851,6 +852,9 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
       }
       ls.max_update_mm.push_back(step * max_update);
       ++ls.iterations;
+      // A step that empties the overlap lowers the objective (no residual left) but fits
+      // nothing: stop, and say so instead of reporting convergence.
+      if (overlapLost()) break;
       if (objective(rms, x) > before) {  // no descent along this step: at the minimum
         for (std::size_t i = 0; i < x.size(); ++i) x[i] -= step * delta[i];
         rms = problem.linearise(x);
@@ -866,14 +870,15 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
     values = x;
     if (options.intensity)
       for (std::size_t n = 0; n < problem.nodeCount(); ++n) values[n * B + dims] *= sigma;
-    if (l + 1 == levels.size()) {
+    if (l + 1 == levels.size() || summary.overlap_lost) {
       summary.final_rms_residual = rms;
       summary.overlap_fraction = double(problem.validCount()) / problem.voxelCount();
     }
     ls.time_s = secondsSince(level_start);
     summary.levels.push_back(ls);
   }
-  summary.converged = std::all_of(summary.levels.begin(), summary.levels.end(),
+  summary.converged = !summary.overlap_lost &&
+                      std::all_of(summary.levels.begin(), summary.levels.end(),
                                   [](const LevelSummary& s) { return s.converged; });
 
   const Level& last = levels.back();

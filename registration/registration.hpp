@@ -26,7 +26,14 @@ enum class LinearSolver {
   Auto,      // CHOLMOD while the level has at most `direct_max_unknowns` (default 0:
              // never; with reference BLAS PCG won at every size measured), PCG above
   Cholmod,   // supernodal Cholesky, symbolic factorisation reused within a level
-  Pcg,       // conjugate gradients with a node-block Jacobi preconditioner, matrix-free
+  Pcg,       // conjugate gradients (preconditioner: `RegistrationOptions::preconditioner`)
+};
+
+enum class PcgPreconditioner {
+  Multigrid,    // one V-cycle on the nested control grids (Galerkin coarse operators,
+                // colour-ordered block Gauss-Seidel smoothing): few iterations at any size
+  BlockJacobi,  // inverse node diagonal blocks: cheap per iteration, but the smooth modes
+                // of the biharmonic regulariser need many iterations (kept for comparison)
 };
 
 struct RegistrationOptions {
@@ -61,6 +68,9 @@ struct RegistrationOptions {
   int direct_max_unknowns = 0;
   int pcg_max_iterations = 40;
   double pcg_relative_tolerance = 1e-3;
+  PcgPreconditioner preconditioner = PcgPreconditioner::Multigrid;
+  // Block Gauss-Seidel sweeps before and after each coarse correction of the V-cycle.
+  int multigrid_sweeps = 1;
 
   // Empty if valid, else what is wrong (one line).
   std::string validate() const;
@@ -78,6 +88,8 @@ struct LevelSummary {
   std::array<int, 3> working_size{1, 1, 1};  // voxels of the pyramid image at this level
   double smoothing_mm = 0;
   std::string solver;            // "cholmod" or "pcg"
+  std::string preconditioner;    // "multigrid" or "block-jacobi" with "pcg", else empty
+  int multigrid_levels = 0;      // grids in the V-cycle (0 without multigrid)
   double lambda_effective = 0;   // λ·d actually used
   double intensity_scale = 0;    // σ: intensity units per mm-equivalent unknown
   int iterations = 0;
@@ -93,7 +105,12 @@ struct RegistrationSummary {
   double initial_rms_residual = 0;  // |R − F(T)| over the overlap before (intensity units)
   double final_rms_residual = 0;    // and after, with the offset applied
   double overlap_fraction = 0;      // reference voxels used at the end (mask ∩ inside F)
-  bool converged = false;           // every level converged
+  // The field mapped every reference sample outside F (or its mask) at level
+  // `overlap_lost_level`: the remaining iterations and levels were skipped, `converged` is
+  // false and briefReport() ends with a warning. The transform is the one that did it.
+  bool overlap_lost = false;
+  int overlap_lost_level = -1;
+  bool converged = false;           // every level converged (and the overlap never emptied)
   double time_s = 0;
 
   // A few lines: per level grid, iterations, residuals, solver; totals.

@@ -180,6 +180,29 @@ TEST(Registration, RejectsBadInput) {
   EXPECT_THROW(registerImages(r, r, bad), InvalidOption);
 }
 
+// F = R + a constant that only a shift far larger than the field of view explains (a
+// linear ramp, no intensity dimension): the first Gauss-Newton step maps every reference
+// voxel out of F. That used to end as "converged" with an empty overlap.
+TEST(Registration, EmptiedOverlapIsFlaggedNotConverged) {
+  const ImageGeometry g = cubeGeometry(24, 1.0);
+  const ImageF r = sampleObject(g, [](const Vec3& p) { return 0.01 * p[0]; });
+  ImageF f = r;
+  for (float& v : f.data) v += 2.0f;  // ≙ a 200 mm shift along x; the image is 24 mm wide
+  RegistrationOptions o;
+  o.intensity = false;
+  const auto res = registerImages(r, f, o);
+  EXPECT_TRUE(res.summary.overlap_lost);
+  EXPECT_GE(res.summary.overlap_lost_level, 0);
+  EXPECT_FALSE(res.summary.converged);
+  EXPECT_EQ(res.summary.overlap_fraction, 0.0);
+  EXPECT_NE(res.summary.briefReport().find("warning: the overlap became empty"), std::string::npos);
+  for (const auto& level : res.summary.levels) EXPECT_FALSE(level.converged);
+  std::printf("%s\n", res.summary.briefReport().c_str());
+  // The ordinary case still converges and keeps its overlap.
+  const auto same = registerImages(r, r, o);
+  EXPECT_FALSE(same.summary.overlap_lost);
+}
+
 TEST(Registration, IdenticalImagesGiveTheIdentity) {
   const ImageGeometry g = cubeGeometry(24, 1.5);
   const ImageF r = sampleObject(g, blobPhantom(Vec3::Zero(), 14));

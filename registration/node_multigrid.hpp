@@ -1,0 +1,161 @@
+// Linear algebra for the registration's per-iteration system on a box of control nodes
+// (docs/registration.md, "Solvers"): the symmetric block operator
+//
+//     A = D + Σ_c e_c e_cᵀ ⊗ (λ w_c G + ε M)
+//
+// with D the data term TᵀT (27-node stencil of B×B blocks, B unknowns per node), G the
+// regulariser ΔᵀΔ, M the identity (or its Galerkin image on coarse grids) and w_c the
+// per-component regulariser weight; and a geometric multigrid V-cycle on the nested
+// trilinear control grids, used as the preconditioner of conjugate gradients.
+//
+// Internal to registration/ (not installed API); it has its own unit tests because the
+// V-cycle must be symmetric and must actually reduce the error for PCG to be correct.
+#pragma once
+
+#include <Eigen/Dense>
+#include <Eigen/SparseCore>
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
+
+namespace arteria::registration_detail {
+
+using SparseRowMajor = Eigen::SparseMatrix<double, Eigen::RowMajor>;
+
+// Stencil offsets 0..26 are (dx, dy, dz) ∈ {-1,0,1}³ with o = 9(dz+1) + 3(dy+1) + (dx+1);
+// o ≥ 13 (self and the 13 "forward" neighbours, whose linear index is not smaller) are
+// stored; a backward block is the transpose of the forward block stored at the neighbour.
+inline constexpr int kStoredOffsets = 14;
+
+struct NodeOperator {
+  std::array<int, 3> nodes{1, 1, 1};
+  int unknowns = 4;  // B
+  // nodeCount × 14 × B×B, row-major blocks: block (n, o) couples node n's equations to
+  // the unknowns of node n + offset(13 + o). Float halves the memory and bandwidth of the
+  // largest array (245 MiB at 65³ nodes); its rounding (1e-7) is far below the solver
+  // tolerance, and the matrix stays exactly symmetric because each pair is stored once.
+  std::vector<float> blocks;
+  // Scalar node matrices, one per distinct component weight: λ w_c G + ε M.
+  std::vector<SparseRowMajor> scalar;
+  std::array<int, 4> scalar_of_component{0, 0, 0, 0};
+
+  std::size_t nodeCount() const {
+    return static_cast<std::size_t>(nodes[0]) * nodes[1] * nodes[2];
+  }
+  std::size_t size() const { return nodeCount() * unknowns; }
+  // y = A x (parallel over nodes, each row summed in a fixed order).
+  void apply(const std::vector<double>& x, std::vector<double>& y) const;
+  // (A x) restricted to node n's B equations, into out[0..B).
+  void applyRow(std::size_t n, const double* x, double* out) const;
+  // Neighbour of n by stencil offset (dx, dy, dz), or -1 outside the box.
+  long neighbour(std::size_t n, int dx, int dy, int dz) const;
+};
+
+// The multigrid hierarchy for one fine grid. Level 0 is the fine grid; each coarser level
+// halves every axis that has at least 3 nodes (coarse node I sits on fine node 2I, so
+// n_coarse = n_fine / 2 + 1 and the trilinear grids nest exactly), until the level has at
+// most `kCoarsestUnknowns` unknowns, where a dense Cholesky factor solves exactly (or
+// until `max_levels`; a last level too large for the dense factor is only smoothed).
+class NodeMultigrid {
+ public:
+  static constexpr int kCoarsestUnknowns = 160;
+
+  // `fine_regulariser` is G on the fine grid (scalar, node stencil radius ≤ 2 per axis);
+  // coarse G and M are Galerkin products Pᵀ G P, Pᵀ M P with the trilinear prolongation P.
+  NodeMultigrid(const std::array<int, 3>& fine_nodes, int unknowns,
+                const SparseRowMajor& fine_regulariser, int max_levels = 64);
+
+  int levels() const { return static_cast<int>(ops_.size()); }
+  const std::array<int, 3>& nodes(int level) const { return ops_[level].nodes; }
+  // Fine control spacings per coarse spacing along each axis at `level` (a power of 2).
+  const std::array<int, 3>& spacingFactor(int level) const { return factor_[level]; }
+  NodeOperator& op(int level) { return ops_[level]; }
+  const NodeOperator& op(int level) const { return ops_[level]; }
+
+  // Sets λ w_c G + ε M on every level (call once per λ).
+  void setRegularisation(double lambda, double epsilon, const std::array<double, 4>& weight);
+  // After the data blocks of every level are filled: inverts the node diagonal blocks
+  // (block Jacobi / Gauss-Seidel) and factorises the coarsest level.
+  void finalise();
+
+  // z = W-cycle(r) ≈ A⁻¹ r (node_multigrid.cpp says why W): `sweeps` colour-ordered block Gauss-Seidel sweeps before
+  // (colours forward) and after (colours backward) the coarse correction, so the
+  // preconditioner is symmetric; deterministic at any thread count.
+  void vcycle(const std::vector<double>& r, std::vector<double>& z, int sweeps = 1) const;
+  // z = (node diagonal blocks of A)⁻¹ r on the fine level.
+  void blockJacobi(const std::vector<double>& r, std::vector<double>& z) const;
+
+ private:
+  void cycle(int level, const std::vector<double>& b, std::vector<double>& x, int sweeps) const;
+  void sweep(int level, const std::vector<double>& b, std::vector<double>& x, bool forward) const;
+
+  std::vector<NodeOperator> ops_;
+  std::vector<std::array<int, 3>> factor_;
+  std::vector<SparseRowMajor> regulariser_, mass_;  // G, M per level
+  std::vector<SparseRowMajor> prolong_, restrict_;  // P (fine × coarse) and Pᵀ per gap
+  std::vector<std::vector<double>> diag_inverse_;   // per level, nodeCount × B×B
+  Eigen::LLT<Eigen::MatrixXd> coarsest_;
+  bool coarsest_direct_ = false;
+};
+
+// Sum of f(i) for i in [0, n) in fixed chunks summed in a fixed order: the same bits at any
+// thread count.
+template <class F>
+double deterministicSum(std::size_t n, F&& f) {
+  constexpr std::size_t chunk = 4096;
+  const std::size_t chunks = (n + chunk - 1) / chunk;
+  std::vector<double> partial(chunks, 0.0);
+  tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
+    double s = 0;
+    const std::size_t end = std::min(n, (c + 1) * chunk);
+    for (std::size_t i = c * chunk; i < end; ++i) s += f(i);
+    partial[c] = s;
+  });
+  double total = 0;
+  for (double p : partial) total += p;
+  return total;
+}
+
+inline double dot(const std::vector<double>& a, const std::vector<double>& b) {
+  return deterministicSum(a.size(), [&](std::size_t i) { return a[i] * b[i]; });
+}
+
+// Solves A x = b by conjugate gradients from x = 0 until |r| ≤ tol·|b| or `max_iterations`;
+// `precondition(r, z)` must be symmetric positive definite. Returns the iterations used.
+template <class Preconditioner>
+int conjugateGradients(const NodeOperator& a, const std::vector<double>& b,
+                       std::vector<double>& x, double relative_tolerance, int max_iterations,
+                       Preconditioner&& precondition) {
+  const std::size_t n = b.size();
+  x.assign(n, 0.0);
+  std::vector<double> r = b, z, q, aq;
+  precondition(r, z);
+  q = z;
+  double rz = dot(r, z);
+  const double stop = relative_tolerance * std::sqrt(dot(b, b));
+  int it = 0;
+  while (it < max_iterations && std::sqrt(dot(r, r)) > stop) {
+    ++it;
+    a.apply(q, aq);
+    const double qaq = dot(q, aq);
+    if (!(qaq > 0)) break;
+    const double alpha = rz / qaq;
+    tbb::parallel_for(std::size_t{0}, n, [&](std::size_t i) {
+      x[i] += alpha * q[i];
+      r[i] -= alpha * aq[i];
+    });
+    if (std::sqrt(dot(r, r)) <= stop) break;
+    precondition(r, z);
+    const double rz_new = dot(r, z);
+    const double beta = rz_new / rz;
+    rz = rz_new;
+    tbb::parallel_for(std::size_t{0}, n, [&](std::size_t i) { q[i] = z[i] + beta * q[i]; });
+  }
+  return it;
+}
+
+}  // namespace arteria::registration_detail
