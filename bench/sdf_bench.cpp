@@ -2,7 +2,9 @@
 // CGAL's AABB tree), 256^3 distance volumes (full and narrow band, vs OpenVDB's
 // meshToLevelSet at the same band), and the exact EDT of a 256^3 label image (scipy is timed
 // by bench/sdf.sh on the labels written here). Prints "key value" lines; bench/sdf.sh turns
-// them into a table of ratios. Usage: sdf_bench LABELS_OUT.raw
+// them into a table of ratios. Usage: sdf_bench LABELS_OUT.raw [SECTION...] with sections
+// queries, band, full (full also times the EDT and OpenVDB's error); all by default, a
+// subset to time one part while working on it.
 #include <CGAL/AABB_face_graph_triangle_primitive.h>
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
@@ -17,6 +19,8 @@
 #include <cstdio>
 #include <fstream>
 #include <random>
+#include <set>
+#include <string>
 
 #include "distance/distance_volume.hpp"
 #include "distance/label_distance.hpp"
@@ -49,7 +53,8 @@ std::vector<Vec3> pointsNear(const TriangleMesh& m, std::size_t n, unsigned seed
   std::uniform_real_distribution<double> u(0, 1);
   std::vector<Vec3> out(n);
   for (auto& p : out) {
-    const std::size_t t = std::lower_bound(cumulative.begin(), cumulative.end(), u(rng) * total) - cumulative.begin();
+    const std::size_t t =
+        std::lower_bound(cumulative.begin(), cumulative.end(), u(rng) * total) - cumulative.begin();
     const auto& c = m.cells[std::min(t, m.cells.size() - 1)];
     double a = u(rng), b = u(rng);
     if (a + b > 1) a = 1 - a, b = 1 - b;
@@ -74,10 +79,12 @@ double ownQueriesPerSecond(const TriangleMesh& mesh, SignRule rule, const std::v
   return pts.size() / s;
 }
 
-double cgalQueriesPerSecond(const TriangleMesh& mesh, const std::vector<Vec3>& pts, double* build_s) {
+double cgalQueriesPerSecond(const TriangleMesh& mesh, const std::vector<Vec3>& pts,
+                            double* build_s) {
   using K = CGAL::Simple_cartesian<double>;
   using Mesh = CGAL::Surface_mesh<K::Point_3>;
-  using Tree = CGAL::AABB_tree<CGAL::AABB_traits<K, CGAL::AABB_face_graph_triangle_primitive<Mesh>>>;
+  using Tree =
+      CGAL::AABB_tree<CGAL::AABB_traits<K, CGAL::AABB_face_graph_triangle_primitive<Mesh>>>;
   Mesh cm;
   std::vector<Mesh::Vertex_index> v;
   for (const Vec3& p : mesh.points) v.push_back(cm.add_vertex(K::Point_3(p.x(), p.y(), p.z())));
@@ -103,9 +110,11 @@ double cgalQueriesPerSecond(const TriangleMesh& mesh, const std::vector<Vec3>& p
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: sdf_bench LABELS_OUT.raw\n");
+    std::fprintf(stderr, "usage: sdf_bench LABELS_OUT.raw [queries] [band] [full]\n");
     return 2;
   }
+  const std::set<std::string> sections(argv + 2, argv + argc);
+  auto run = [&](const char* section) { return sections.empty() || sections.count(section) > 0; };
   std::setvbuf(stdout, nullptr, _IOLBF, 0);
   // Surfaces: a torus (closed; 50k and 500k triangles) and an open tube (the vessel case).
   const TriangleMesh torus50k = test_surfaces::torus(35, 15, 250, 100);
@@ -115,23 +124,27 @@ int main(int argc, char** argv) {
   print("triangles_50k", torus50k.cells.size());
   print("triangles_500k", torus500k.cells.size());
 
-  const std::size_t n = 1'000'000;
-  const std::vector<Vec3> near50k = pointsNear(torus50k, n, 1);
-  const std::vector<Vec3> near500k = pointsNear(torus500k, n, 2);
-  const std::vector<Vec3> near_tube = pointsNear(tube50k, n, 3);
-  double build = 0;
-  print("qps_50k_pseudonormal", ownQueriesPerSecond(torus50k, SignRule::Pseudonormal, near50k, &build));
-  print("build_50k_s", build);
-  print("qps_50k_winding", ownQueriesPerSecond(torus50k, SignRule::WindingNumber, near50k));
-  print("qps_50k_unsigned", ownQueriesPerSecond(torus50k, SignRule::Unsigned, near50k));
-  print("qps_50k_cgal_unsigned", cgalQueriesPerSecond(torus50k, near50k, &build));
-  print("build_50k_cgal_s", build);
-  print("qps_tube50k_pseudonormal", ownQueriesPerSecond(tube50k, SignRule::Auto, near_tube));
-  print("qps_500k_pseudonormal", ownQueriesPerSecond(torus500k, SignRule::Pseudonormal, near500k, &build));
-  print("build_500k_s", build);
-  print("qps_500k_winding", ownQueriesPerSecond(torus500k, SignRule::WindingNumber, near500k));
-  print("qps_500k_unsigned", ownQueriesPerSecond(torus500k, SignRule::Unsigned, near500k));
-  print("qps_500k_cgal_unsigned", cgalQueriesPerSecond(torus500k, near500k, &build));
+  if (run("queries")) {
+    const std::size_t n = 1'000'000;
+    const std::vector<Vec3> near50k = pointsNear(torus50k, n, 1);
+    const std::vector<Vec3> near500k = pointsNear(torus500k, n, 2);
+    const std::vector<Vec3> near_tube = pointsNear(tube50k, n, 3);
+    double build = 0;
+    print("qps_50k_pseudonormal",
+          ownQueriesPerSecond(torus50k, SignRule::Pseudonormal, near50k, &build));
+    print("build_50k_s", build);
+    print("qps_50k_winding", ownQueriesPerSecond(torus50k, SignRule::WindingNumber, near50k));
+    print("qps_50k_unsigned", ownQueriesPerSecond(torus50k, SignRule::Unsigned, near50k));
+    print("qps_50k_cgal_unsigned", cgalQueriesPerSecond(torus50k, near50k, &build));
+    print("build_50k_cgal_s", build);
+    print("qps_tube50k_pseudonormal", ownQueriesPerSecond(tube50k, SignRule::Auto, near_tube));
+    print("qps_500k_pseudonormal",
+          ownQueriesPerSecond(torus500k, SignRule::Pseudonormal, near500k, &build));
+    print("build_500k_s", build);
+    print("qps_500k_winding", ownQueriesPerSecond(torus500k, SignRule::WindingNumber, near500k));
+    print("qps_500k_unsigned", ownQueriesPerSecond(torus500k, SignRule::Unsigned, near500k));
+    print("qps_500k_cgal_unsigned", cgalQueriesPerSecond(torus500k, near500k, &build));
+  }
 
   // 256^3 isotropic grid over the torus with a 5 mm margin.
   const SignedDistanceField field(torus50k);
@@ -145,20 +158,24 @@ int main(int argc, char** argv) {
   print("voxel_mm", voxel);
   ImageF full, band;
   DistanceVolumeSummary summary;
-  print("volume_full_s", seconds([&] { full = signedDistanceVolume(field, grid); }));
   DistanceVolumeOptions narrow;
   narrow.band_mm = 5.0;
-  print("volume_band_s", seconds([&] { band = signedDistanceVolume(field, grid, narrow, &summary); }));
-  print("volume_band_exact_voxels", summary.exact_voxels);
-  {
-    SignedDistanceOptions po;
-    po.sign = SignRule::Pseudonormal;
-    const SignedDistanceField pseudo(torus50k, po);
-    print("volume_band_pseudonormal_s", seconds([&] { signedDistanceVolume(pseudo, grid, narrow); }));
-    const SignedDistanceField tube_field(tube50k);
-    print("volume_band_tube_s", seconds([&] { signedDistanceVolume(tube_field, grid, narrow); }));
+  if (run("band")) {
+    print("volume_band_s",
+          seconds([&] { band = signedDistanceVolume(field, grid, narrow, &summary); }));
+    print("volume_band_exact_voxels", summary.exact_voxels);
+    {
+      SignedDistanceOptions po;
+      po.sign = SignRule::Pseudonormal;
+      const SignedDistanceField pseudo(torus50k, po);
+      print("volume_band_pseudonormal_s",
+            seconds([&] { signedDistanceVolume(pseudo, grid, narrow); }));
+      const SignedDistanceField tube_field(tube50k);
+      print("volume_band_tube_s", seconds([&] { signedDistanceVolume(tube_field, grid, narrow); }));
+    }
   }
 
+  if (!run("band") && !run("full")) return 0;
   // OpenVDB at the same band: voxel centres on the same lattice.
   openvdb::initialize();
   std::vector<openvdb::Vec3s> vdb_points;
@@ -169,10 +186,12 @@ int main(int argc, char** argv) {
   xform->postTranslate(openvdb::Vec3d(grid.origin.x(), grid.origin.y(), grid.origin.z()));
   openvdb::FloatGrid::Ptr vdb;
   print("openvdb_band_s", seconds([&] {
-          vdb = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, vdb_points, vdb_triangles,
-                                                                   static_cast<float>(5.0 / voxel));
+          vdb = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
+              *xform, vdb_points, vdb_triangles, static_cast<float>(5.0 / voxel));
         }));
   print("openvdb_active_voxels", static_cast<double>(vdb->activeVoxelCount()));
+  if (!run("full")) return 0;
+  print("volume_full_s", seconds([&] { full = signedDistanceVolume(field, grid); }));
   // OpenVDB's error against the exact distances, over voxels well inside the band.
   double worst = 0, sum = 0;
   std::size_t count = 0, sign_flips = 0;
@@ -194,7 +213,8 @@ int main(int argc, char** argv) {
   for (std::size_t v = 0; v < labels.data.size(); ++v) labels.data[v] = full.data[v] < 0;
   {
     std::ofstream out(argv[1], std::ios::binary);
-    out.write(reinterpret_cast<const char*>(labels.data.data()), static_cast<std::streamsize>(labels.data.size()));
+    out.write(reinterpret_cast<const char*>(labels.data.data()),
+              static_cast<std::streamsize>(labels.data.size()));
   }
   ImageD edt;
   print("edt_unsigned_s", seconds([&] { edt = distanceTransform(labels); }));

@@ -6,8 +6,11 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <numbers>
 #include <numeric>
+#include <utility>
 
 #include "core/error.hpp"
 #include "distance/mesh_distance_impl.hpp"
@@ -30,7 +33,9 @@ double thinness(const Vec3& a, const Vec3& b, const Vec3& c) {
   return n2 > 0 ? n2 / (longest * longest) : 0.0;
 }
 
-bool degenerate(const Vec3& a, const Vec3& b, const Vec3& c) { return thinness(a, b, c) <= kDegenerate; }
+bool degenerate(const Vec3& a, const Vec3& b, const Vec3& c) {
+  return thinness(a, b, c) <= kDegenerate;
+}
 
 TriangleClosest closestOnSegment(const Vec3& p, const Vec3& a, const Vec3& b, int edge) {
   const Vec3 ab = b - a;
@@ -51,72 +56,82 @@ TriangleClosest closestOnSegment(const Vec3& p, const Vec3& a, const Vec3& b, in
 }  // namespace
 
 namespace {
-// `thin`: thinness(a, b, c) <= kSliver (precomputed for the BVH's triangles).
-TriangleClosest closestPoint(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, bool thin_triangle) {
+// Slivers: the Voronoi-region products of closestPoint cancel catastrophically, so take the
+// nearest of the three edges and, if it lands inside, the projection on the plane.
+[[gnu::noinline]] TriangleClosest closestPointThin(const Vec3& p, const Vec3& a, const Vec3& b,
+                                                   const Vec3& c) {
   const Vec3 ab = b - a, ac = c - a;
-  if (thin_triangle) {
-    const double thin = thinness(a, b, c);
-    // Slivers: the Voronoi-region products below cancel catastrophically, so take the
-    // nearest of the three edges and, if it lands inside, the projection on the plane.
-    TriangleClosest best = closestOnSegment(p, a, b, 0);
-    for (int e = 1; e < 3; ++e) {
-      const TriangleClosest r = e == 1 ? closestOnSegment(p, b, c, 1) : closestOnSegment(p, c, a, 2);
-      if (r.squared_distance < best.squared_distance) best = r;
-    }
-    if (thin > kDegenerate) {
-      const Vec3 normal = ab.cross(ac);
-      const double n2 = normal.squaredNorm();
-      const Vec3 q = p - normal * (normal.dot(p - a) / n2);
-      if (normal.dot(ab.cross(q - a)) > 0 && normal.dot((c - b).cross(q - b)) > 0 &&
-          normal.dot((a - c).cross(q - c)) > 0 && (p - q).squaredNorm() < best.squared_distance) {
-        best.point = q, best.feature = ClosestFeature::Face, best.local = -1;
-        best.squared_distance = (p - q).squaredNorm();
-      }
-    }
-    return best;
+  const double thin = thinness(a, b, c);
+  TriangleClosest best = closestOnSegment(p, a, b, 0);
+  for (int e = 1; e < 3; ++e) {
+    const TriangleClosest r = e == 1 ? closestOnSegment(p, b, c, 1) : closestOnSegment(p, c, a, 2);
+    if (r.squared_distance < best.squared_distance) best = r;
   }
+  if (thin > kDegenerate) {
+    const Vec3 normal = ab.cross(ac);
+    const double n2 = normal.squaredNorm();
+    const Vec3 q = p - normal * (normal.dot(p - a) / n2);
+    if (normal.dot(ab.cross(q - a)) > 0 && normal.dot((c - b).cross(q - b)) > 0 &&
+        normal.dot((a - c).cross(q - c)) > 0 && (p - q).squaredNorm() < best.squared_distance) {
+      best.point = q, best.feature = ClosestFeature::Face, best.local = -1;
+      best.squared_distance = (p - q).squaredNorm();
+    }
+  }
+  return best;
+}
+
+// `thin_triangle`: thinness(a, b, c) <= kSliver (precomputed for the BVH's triangles).
+// Inlined into the tree's leaf loop (it is most of a query's work), with one exit so that the
+// compiler keeps the region tests as plain branches.
+[[gnu::always_inline]] inline TriangleClosest closestPoint(const Vec3& p, const Vec3& a,
+                                                           const Vec3& b, const Vec3& c,
+                                                           bool thin_triangle) {
+  if (thin_triangle) [[unlikely]]
+    return closestPointThin(p, a, b, c);
   // Voronoi regions of the triangle (Ericson, Real-Time Collision Detection, 5.1.5).
   TriangleClosest r;
+  const Vec3 ab = b - a, ac = c - a;
   const Vec3 ap = p - a;
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  auto vertex = [&](const Vec3& v, int k) {
-    r.point = v, r.feature = ClosestFeature::Vertex, r.local = k;
-    r.squared_distance = (p - v).squaredNorm();
-    return r;
-  };
-  auto edge = [&](const Vec3& from, const Vec3& dir, double t, int k) {
-    r.point = from + t * dir, r.feature = ClosestFeature::Edge, r.local = k;
-    r.squared_distance = (p - r.point).squaredNorm();
-    return r;
-  };
-  if (d1 <= 0 && d2 <= 0) return vertex(a, 0);
-  const Vec3 bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return vertex(b, 1);
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
-    if (d1 == 0) return vertex(a, 0);
-    return edge(a, ab, d1 / (d1 - d3), 0);
+  if (d1 <= 0 && d2 <= 0) {
+    r.point = a, r.feature = ClosestFeature::Vertex, r.local = 0;
+  } else {
+    const Vec3 bp = p - b;
+    const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+    const double vc = d1 * d4 - d3 * d2;
+    if (d3 >= 0 && d4 <= d3) {
+      r.point = b, r.feature = ClosestFeature::Vertex, r.local = 1;
+    } else if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+      if (d1 == 0)
+        r.point = a, r.feature = ClosestFeature::Vertex, r.local = 0;
+      else
+        r.point = a + (d1 / (d1 - d3)) * ab, r.feature = ClosestFeature::Edge, r.local = 0;
+    } else {
+      const Vec3 cp = p - c;
+      const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+      const double vb = d5 * d2 - d1 * d6;
+      const double va = d3 * d6 - d5 * d4;
+      if (d6 >= 0 && d5 <= d6) {
+        r.point = c, r.feature = ClosestFeature::Vertex, r.local = 2;
+      } else if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+        if (d2 == 0)
+          r.point = a, r.feature = ClosestFeature::Vertex, r.local = 0;
+        else
+          r.point = c + (1.0 - d2 / (d2 - d6)) * Vec3(a - c), r.feature = ClosestFeature::Edge,
+          r.local = 2;
+      } else if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+        const double t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        if (t == 0)
+          r.point = b, r.feature = ClosestFeature::Vertex, r.local = 1;
+        else
+          r.point = b + t * Vec3(c - b), r.feature = ClosestFeature::Edge, r.local = 1;
+      } else {
+        const double denom = 1.0 / (va + vb + vc);
+        const double v = vb * denom, w = vc * denom;
+        r.point = a + ab * v + ac * w, r.feature = ClosestFeature::Face, r.local = -1;
+      }
+    }
   }
-  const Vec3 cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return vertex(c, 2);
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
-    if (d2 == 0) return vertex(a, 0);
-    return edge(c, a - c, 1.0 - d2 / (d2 - d6), 2);
-  }
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
-    const double t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    if (t == 0) return vertex(b, 1);
-    return edge(b, c - b, t, 1);
-  }
-  const double denom = 1.0 / (va + vb + vc);
-  const double v = vb * denom, w = vc * denom;
-  r.point = a + ab * v + ac * w;
-  r.feature = ClosestFeature::Face;
-  r.local = -1;
   r.squared_distance = (p - r.point).squaredNorm();
   return r;
 }
@@ -135,7 +150,8 @@ std::string SurfaceTopology::brief() const {
   s += inconsistent_edges
            ? ", " + std::to_string(inconsistent_edges) + " inconsistently oriented edges"
            : ", consistently oriented";
-  if (degenerate_triangles) s += ", " + std::to_string(degenerate_triangles) + " degenerate triangles";
+  if (degenerate_triangles)
+    s += ", " + std::to_string(degenerate_triangles) + " degenerate triangles";
   return s;
 }
 
@@ -155,8 +171,8 @@ std::vector<int> weldIdentical(const std::vector<Vec3>& points) {
   std::sort(order.begin(), order.end(), less);
   std::vector<int> weld(points.size());
   for (std::size_t k = 0; k < order.size(); ++k)
-    weld[order[k]] = (k > 0 && points[order[k]] == points[order[k - 1]]) ? weld[order[k - 1]]
-                                                                          : order[k];
+    weld[order[k]] =
+        (k > 0 && points[order[k]] == points[order[k - 1]]) ? weld[order[k - 1]] : order[k];
   return weld;
 }
 
@@ -234,16 +250,30 @@ void analyse(SignedDistanceField::Impl& impl) {
     }
     i = j;
   }
-  for (std::size_t t = 0; t < nt; ++t) topo.components += findRoot(parent, static_cast<int>(t)) == static_cast<int>(t);
+  for (std::size_t t = 0; t < nt; ++t)
+    topo.components += findRoot(parent, static_cast<int>(t)) == static_cast<int>(t);
 }
 
 double boxDistanceSquared(const BvhNode& n, const Vec3& p) {
   double d2 = 0;
   for (int a = 0; a < 3; ++a) {
-    const double d = std::max({n.lo[a] - p[a], 0.0, p[a] - n.hi[a]});
+    const double d = std::max(std::max(n.lo[a] - p[a], 0.0), p[a] - n.hi[a]);
     d2 += d * d;
   }
   return d2;
+}
+
+// Float bounds one float step beyond x (below / above), so a float box contains its double box
+// with a margin far larger than the rounding of distances computed in double.
+float floatBelow(double x) {
+  float f = static_cast<float>(x);
+  if (f > x) f = std::nextafter(f, -INFINITY);
+  return std::nextafter(f, -INFINITY);
+}
+float floatAbove(double x) {
+  float f = static_cast<float>(x);
+  if (f < x) f = std::nextafter(f, INFINITY);
+  return std::nextafter(f, INFINITY);
 }
 
 void buildBvh(SignedDistanceField::Impl& impl) {
@@ -255,8 +285,6 @@ void buildBvh(SignedDistanceField::Impl& impl) {
     centroid[t] = (pts[cells[t][0]] + pts[cells[t][1]] + pts[cells[t][2]]) / 3.0;
   std::vector<int> order(nt);
   std::iota(order.begin(), order.end(), 0);
-  impl.nodes.clear();
-  impl.nodes.reserve(2 * nt / std::max(1, impl.options.leaf_size) + 2);
   const int leaf = std::max(1, impl.options.leaf_size);
 
   std::vector<std::array<Vec3, 2>> box(nt);
@@ -289,7 +317,8 @@ void buildBvh(SignedDistanceField::Impl& impl) {
       bhi.fill(Vec3::Constant(-INFINITY));
       for (int i = begin; i < end; ++i) {
         const int t = order[i];
-        const int b = std::min(kBins - 1, static_cast<int>(kBins * (centroid[t][axis] - clo[axis]) / extent));
+        const int b =
+            std::min(kBins - 1, static_cast<int>(kBins * (centroid[t][axis] - clo[axis]) / extent));
         ++count[b];
         blo[b] = blo[b].cwiseMin(box[t][0]);
         bhi[b] = bhi[b].cwiseMax(box[t][1]);
@@ -312,22 +341,29 @@ void buildBvh(SignedDistanceField::Impl& impl) {
     if (best_axis >= 0) {
       const double extent = chi[best_axis] - clo[best_axis];
       auto left = [&](int t) {
-        return std::min(kBins - 1, static_cast<int>(kBins * (centroid[t][best_axis] - clo[best_axis]) / extent)) <= best_bin;
+        return std::min(kBins - 1,
+                        static_cast<int>(kBins * (centroid[t][best_axis] - clo[best_axis]) /
+                                         extent)) <= best_bin;
       };
-      const int mid = static_cast<int>(std::partition(order.begin() + begin, order.begin() + end, left) - order.begin());
+      const int mid = static_cast<int>(
+          std::partition(order.begin() + begin, order.begin() + end, left) - order.begin());
       if (mid > begin && mid < end) return mid;
     }
     int axis;
     (chi - clo).maxCoeff(&axis);
     const int mid = begin + (end - begin) / 2;
-    std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end, [&](int x, int y) {
-      return centroid[x][axis] != centroid[y][axis] ? centroid[x][axis] < centroid[y][axis] : x < y;
-    });
+    std::nth_element(
+        order.begin() + begin, order.begin() + mid, order.begin() + end, [&](int x, int y) {
+          return centroid[x][axis] != centroid[y][axis] ? centroid[x][axis] < centroid[y][axis]
+                                                        : x < y;
+        });
     return mid;
   };
-  auto build = [&](auto&& self, int begin, int end, int depth) -> void {
-    const int index = static_cast<int>(impl.nodes.size());
-    impl.nodes.emplace_back();
+  impl.pairs.clear();
+  impl.pairs.reserve(nt / leaf + 2);
+  impl.pairs.emplace_back();                     // the root and an unused partner
+  std::vector<std::array<Vec3, 2>> node_box(2);  // double boxes, for the winding radii
+  auto build = [&](auto&& self, int index, int begin, int end, int depth) -> void {
     Vec3 lo = Vec3::Constant(INFINITY), hi = Vec3::Constant(-INFINITY);
     Vec3 clo = lo, chi = hi;
     for (int i = begin; i < end; ++i) {
@@ -338,29 +374,52 @@ void buildBvh(SignedDistanceField::Impl& impl) {
       clo = clo.cwiseMin(centroid[order[i]]);
       chi = chi.cwiseMax(centroid[order[i]]);
     }
-    for (int a = 0; a < 3; ++a) impl.nodes[index].lo[a] = lo[a], impl.nodes[index].hi[a] = hi[a];
+    node_box[index] = {lo, hi};
+    auto node = [&]() -> BvhNode& { return impl.pairs[index >> 1].node[index & 1]; };
+    for (int a = 0; a < 3; ++a) node().lo[a] = floatBelow(lo[a]), node().hi[a] = floatAbove(hi[a]);
     if (end - begin <= leaf) {
-      impl.nodes[index].first = begin;
-      impl.nodes[index].count = end - begin;
+      node().first = begin;
+      node().count = end - begin;
       return;
     }
     const int mid = splitPosition(begin, end, clo, chi, depth);
-    self(self, begin, mid, depth + 1);
-    impl.nodes[index].first = static_cast<int>(impl.nodes.size());
-    self(self, mid, end, depth + 1);
+    const int child = 2 * static_cast<int>(impl.pairs.size());
+    impl.pairs.emplace_back();
+    node_box.resize(child + 2);
+    node().first = child;
+    self(self, child, begin, mid, depth + 1);
+    self(self, child + 1, mid, end, depth + 1);
   };
-  build(build, 0, nt, 0);
+  build(build, 0, 0, nt, 0);
+  impl.bounds = {node_box[0][0], node_box[0][1]};
   impl.packed.resize(nt);
+  impl.packed_index.resize(nt);
+  impl.packed_bound.resize(nt);
   for (int i = 0; i < nt; ++i) {
     const auto& c = cells[order[i]];
-    impl.packed[i] = {pts[c[0]], pts[c[1]], pts[c[2]], order[i], thinness(pts[c[0]], pts[c[1]], pts[c[2]]) <= kSliver};
+    PackedTriangle& t = impl.packed[i];
+    t.a = pts[c[0]], t.b = pts[c[1]], t.c = pts[c[2]];
+    t.id = order[i];
+    t.thin = thinness(t.a, t.b, t.c) <= kSliver;
+    TriangleBound& bound = impl.packed_bound[i];
+    bound.centre = (t.a + t.b + t.c) / 3.0;
+    bound.normal = t.thin ? Vec3::Zero() : Vec3((t.b - t.a).cross(t.c - t.a).normalized());
+    bound.radius = t.thin ? INFINITY
+                          : std::sqrt(std::max({(t.a - bound.centre).squaredNorm(),
+                                                (t.b - bound.centre).squaredNorm(),
+                                                (t.c - bound.centre).squaredNorm()}));
+    bound.scale = std::max({t.a.lpNorm<Eigen::Infinity>(), t.b.lpNorm<Eigen::Infinity>(),
+                            t.c.lpNorm<Eigen::Infinity>()});
+    impl.packed_index[order[i]] = i;
   }
 
-  // Winding-number far field, children before parents (reverse depth-first order).
-  impl.winding_nodes.assign(impl.nodes.size(), {Vec3::Zero(), Vec3::Zero(), 0.0});
-  std::vector<double> area(impl.nodes.size(), 0.0);
-  for (int n = static_cast<int>(impl.nodes.size()) - 1; n >= 0; --n) {
-    const BvhNode& node = impl.nodes[n];
+  // Winding-number far field, children before parents (children have higher indices).
+  const int count = impl.nodeCount();
+  impl.winding_nodes.assign(count, {Vec3::Zero(), Vec3::Zero(), 0.0});
+  std::vector<double> area(count, 0.0);
+  for (int n = count - 1; n >= 0; --n) {
+    if (n == 1) continue;  // the root's unused partner
+    const BvhNode& node = impl.node(n);
     WindingNode& w = impl.winding_nodes[n];
     Vec3 weighted = Vec3::Zero();
     if (node.count > 0) {
@@ -372,20 +431,19 @@ void buildBvh(SignedDistanceField::Impl& impl) {
         weighted += an.norm() * (t.a + t.b + t.c) / 3.0;
       }
     } else {
-      for (int child : {n + 1, node.first}) {
+      for (int child : {node.first, node.first + 1}) {
         w.area_normal += impl.winding_nodes[child].area_normal;
         area[n] += area[child];
         weighted += area[child] * impl.winding_nodes[child].centre;
       }
     }
-    const Vec3 box_centre =
-        0.5 * (Vec3(node.lo[0], node.lo[1], node.lo[2]) + Vec3(node.hi[0], node.hi[1], node.hi[2]));
-    w.centre = area[n] > 0 ? Vec3(weighted / area[n]) : box_centre;
+    const auto& [lo, hi] = node_box[n];
+    w.centre = area[n] > 0 ? Vec3(weighted / area[n]) : Vec3(0.5 * (lo + hi));
     // The box corner farthest from the centre bounds every vertex in the node.
     double r2 = 0;
     for (int corner = 0; corner < 8; ++corner) {
-      const Vec3 q((corner & 1) ? node.hi[0] : node.lo[0], (corner & 2) ? node.hi[1] : node.lo[1],
-                   (corner & 4) ? node.hi[2] : node.lo[2]);
+      const Vec3 q((corner & 1) ? hi[0] : lo[0], (corner & 2) ? hi[1] : lo[1],
+                   (corner & 4) ? hi[2] : lo[2]);
       r2 = std::max(r2, (q - w.centre).squaredNorm());
     }
     w.radius = std::sqrt(r2);
@@ -406,40 +464,61 @@ double solidAngle(const Vec3& a, const Vec3& b, const Vec3& c) {
 ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared, int hint) const {
   ClosestHit best;
   best.squared_distance = max_squared;
-  auto consider = [&](const PackedTriangle& t) {
+  const double p_scale = p.lpNorm<Eigen::Infinity>();
+  auto consider = [&](int i) {
+    // Bounding-cylinder rejection. The margins (1e-12 on the height, 1e-7 on the in-plane
+    // distance, whose square root amplifies the cancellation in |p - c|^2 - h^2) exceed the
+    // rounding of the bound and of the exact distance by orders of magnitude, so a triangle at
+    // the best distance (a tie) is never rejected.
+    const TriangleBound& bound = packed_bound[i];
+    const Vec3 pc = p - bound.centre;
+    const double h_raw = bound.normal.dot(pc);
+    const double h = std::max(std::abs(h_raw) - 1e-12 * (p_scale + bound.scale), 0.0);
+    if (h * h > best.squared_distance) return;
+    const double e = std::max(std::sqrt(std::max(pc.squaredNorm() - h_raw * h_raw, 0.0)) -
+                                  bound.radius - 1e-7 * (p_scale + bound.scale),
+                              0.0);
+    if (h * h + e * e > best.squared_distance) return;
+    const PackedTriangle& t = packed[i];
     const TriangleClosest r = closestPoint(p, t.a, t.b, t.c, t.thin);
     if (r.squared_distance < best.squared_distance ||
-        (r.squared_distance == best.squared_distance && (best.triangle < 0 || t.id < best.triangle))) {
+        (r.squared_distance == best.squared_distance &&
+         (best.triangle < 0 || t.id < best.triangle))) {
       best.squared_distance = r.squared_distance;
       best.triangle = t.id;
       best.local = r;
     }
   };
-  if (hint >= 0) {
-    const auto& c = cells[hint];
-    consider({points[c[0]], points[c[1]], points[c[2]], hint,
-              thinness(points[c[0]], points[c[1]], points[c[2]]) <= kSliver});
-  }
-  int stack[128];
-  double stack_d2[128];
+  if (hint >= 0) consider(packed_index[hint]);
+  // Nearest child first; the farther one waits on the stack with its box distance, and is
+  // dropped when popped if the bound has shrunk below it meanwhile.
+  struct Pending {
+    int node;
+    double d2;
+  };
+  Pending stack[128];
   int top = 0;
-  stack[top] = 0;
-  stack_d2[top++] = boxDistanceSquared(nodes[0], p);
-  while (top > 0) {
-    --top;
-    if (stack_d2[top] > best.squared_distance) continue;
-    const BvhNode& node = nodes[stack[top]];
-    if (node.count > 0) {
-      for (int i = node.first; i < node.first + node.count; ++i) consider(packed[i]);
-      continue;
+  int current = 0;
+  if (boxDistanceSquared(node(0), p) > best.squared_distance) return best;
+  for (;;) {
+    const BvhNode& n = node(current);
+    if (n.count > 0) {
+      for (int i = n.first; i < n.first + n.count; ++i) consider(i);
+    } else {
+      const BvhNodePair& children = pairs[static_cast<std::size_t>(n.first) >> 1];
+      const double dl = boxDistanceSquared(children.node[0], p),
+                   dr = boxDistanceSquared(children.node[1], p);
+      const bool left_first = dl <= dr;
+      const double dn = left_first ? dl : dr, df = left_first ? dr : dl;
+      if (dn <= best.squared_distance) {
+        if (df <= best.squared_distance) stack[top++] = {left_first ? n.first + 1 : n.first, df};
+        current = left_first ? n.first : n.first + 1;
+        continue;
+      }
     }
-    const int l = stack[top] + 1, r = node.first;
-    const double dl = boxDistanceSquared(nodes[l], p), dr = boxDistanceSquared(nodes[r], p);
-    const bool left_first = dl <= dr;
-    const int near = left_first ? l : r, far = left_first ? r : l;
-    const double dn = left_first ? dl : dr, df = left_first ? dr : dl;
-    if (df <= best.squared_distance) stack[top] = far, stack_d2[top++] = df;
-    if (dn <= best.squared_distance) stack[top] = near, stack_d2[top++] = dn;
+    while (top > 0 && stack[top - 1].d2 > best.squared_distance) --top;
+    if (top == 0) break;
+    current = stack[--top].node;
   }
   return best;
 }
@@ -465,16 +544,16 @@ double SignedDistanceField::Impl::winding(const Vec3& p) const {
       sum += r.dot(w.area_normal) / (r2 * std::sqrt(r2));
       continue;
     }
-    const BvhNode& node = nodes[n];
-    if (node.count > 0) {
-      for (int i = node.first; i < node.first + node.count; ++i) {
+    const BvhNode& bn = node(n);
+    if (bn.count > 0) {
+      for (int i = bn.first; i < bn.first + bn.count; ++i) {
         const PackedTriangle& t = packed[i];
         sum += solidAngle(t.a - p, t.b - p, t.c - p);
       }
       continue;
     }
-    stack[top++] = node.first;
-    stack[top++] = n + 1;
+    stack[top++] = bn.first + 1;  // left child summed first
+    stack[top++] = bn.first;
   }
   return sum / (4.0 * std::numbers::pi);
 }
@@ -495,8 +574,10 @@ bool SignedDistanceField::Impl::negative(const Vec3& p, const ClosestHit& hit) c
     case SignRule::Pseudonormal: {
       const auto& cell = cells[hit.triangle];
       const Vec3* n = &face_normal[hit.triangle];
-      if (hit.local.feature == ClosestFeature::Edge) n = &edge_normal[hit.triangle][hit.local.local];
-      if (hit.local.feature == ClosestFeature::Vertex) n = &vertex_normal[weld[cell[hit.local.local]]];
+      if (hit.local.feature == ClosestFeature::Edge)
+        n = &edge_normal[hit.triangle][hit.local.local];
+      if (hit.local.feature == ClosestFeature::Vertex)
+        n = &vertex_normal[weld[cell[hit.local.local]]];
       return (p - hit.local.point).dot(*n) < 0;
     }
     default:
@@ -511,7 +592,8 @@ DistanceQuery SignedDistanceField::Impl::toQuery(const Vec3& p, const ClosestHit
   q.closest = hit.local.point;
   q.triangle = hit.triangle;
   q.feature = hit.local.feature;
-  q.feature_vertex = hit.local.feature == ClosestFeature::Face ? -1 : cells[hit.triangle][hit.local.local];
+  q.feature_vertex =
+      hit.local.feature == ClosestFeature::Face ? -1 : cells[hit.triangle][hit.local.local];
   return q;
 }
 
@@ -526,18 +608,24 @@ SurfaceTopology analyseSurface(const TriangleMesh& mesh) {
 
 const char* toString(SignRule rule) {
   switch (rule) {
-    case SignRule::Auto: return "auto";
-    case SignRule::WindingNumber: return "winding";
-    case SignRule::Pseudonormal: return "pseudonormal";
-    case SignRule::Unsigned: return "unsigned";
+    case SignRule::Auto:
+      return "auto";
+    case SignRule::WindingNumber:
+      return "winding";
+    case SignRule::Pseudonormal:
+      return "pseudonormal";
+    case SignRule::Unsigned:
+      return "unsigned";
   }
   return "?";
 }
 
 SignRule parseSignRule(const std::string& name) {
-  for (SignRule r : {SignRule::Auto, SignRule::WindingNumber, SignRule::Pseudonormal, SignRule::Unsigned})
+  for (SignRule r :
+       {SignRule::Auto, SignRule::WindingNumber, SignRule::Pseudonormal, SignRule::Unsigned})
     if (name == toString(r)) return r;
-  throw InvalidOption("--sign", "'" + name + "' is not one of auto, winding, pseudonormal, unsigned");
+  throw InvalidOption("--sign",
+                      "'" + name + "' is not one of auto, winding, pseudonormal, unsigned");
 }
 
 std::string SignedDistanceOptions::validate() const {
@@ -547,23 +635,27 @@ std::string SignedDistanceOptions::validate() const {
   return {};
 }
 
-SignedDistanceField::SignedDistanceField(const TriangleMesh& mesh, const SignedDistanceOptions& options)
+SignedDistanceField::SignedDistanceField(const TriangleMesh& mesh,
+                                         const SignedDistanceOptions& options)
     : impl_(std::make_unique<Impl>()) {
-  if (const std::string why = options.validate(); !why.empty()) throw InvalidOption("SignedDistanceOptions", why);
+  if (const std::string why = options.validate(); !why.empty())
+    throw InvalidOption("SignedDistanceOptions", why);
   if (mesh.cells.empty()) throw InvalidInput(options.subject, "has no triangles");
-  if (const std::string why = validateMesh(mesh); !why.empty()) throw InvalidInput(options.subject, why);
+  if (const std::string why = validateMesh(mesh); !why.empty())
+    throw InvalidInput(options.subject, why);
   impl_->options = options;
   impl_->points = mesh.points;
   impl_->cells = mesh.cells;
   analyse(*impl_);
   const SurfaceTopology& topo = impl_->topology;
   if (options.reject_non_manifold && !topo.manifold())
-    throw InvalidInput(options.subject, "is not manifold: " + std::to_string(topo.non_manifold_edges) +
-                                            " edges are shared by three or more triangles");
+    throw InvalidInput(options.subject,
+                       "is not manifold: " + std::to_string(topo.non_manifold_edges) +
+                           " edges are shared by three or more triangles");
   if (options.require_consistent_orientation && !topo.consistentlyOriented())
-    throw InvalidInput(options.subject, "is not consistently oriented: " +
-                                            std::to_string(topo.inconsistent_edges) +
-                                            " edges are traversed twice in the same direction");
+    throw InvalidInput(options.subject,
+                       "is not consistently oriented: " + std::to_string(topo.inconsistent_edges) +
+                           " edges are traversed twice in the same direction");
   impl_->rule = options.sign;
   if (impl_->rule == SignRule::Auto)
     impl_->rule = topo.closed() ? SignRule::WindingNumber : SignRule::Pseudonormal;
@@ -578,8 +670,8 @@ const SurfaceTopology& SignedDistanceField::topology() const { return impl_->top
 SignRule SignedDistanceField::signRule() const { return impl_->rule; }
 
 std::pair<Vec3, Vec3> SignedDistanceField::bounds() const {
-  const BvhNode& root = impl_->nodes[0];
-  return {Vec3(root.lo[0], root.lo[1], root.lo[2]), Vec3(root.hi[0], root.hi[1], root.hi[2])};
+  const auto& [lo, hi] = impl_->bounds;
+  return {lo, hi};
 }
 
 DistanceQuery SignedDistanceField::query(const Vec3& p) const {
@@ -600,15 +692,64 @@ void requireFinite(std::span<const Vec3> points) {
       throw InvalidInput("points", "point " + std::to_string(i) + " has a non-finite coordinate");
 }
 
+// Spreads the low 10 bits of v to every third bit (Morton interleave).
+std::uint32_t spreadBits(std::uint32_t v) {
+  v &= 0x3ff;
+  v = (v | (v << 16)) & 0x030000ff;
+  v = (v | (v << 8)) & 0x0300f00f;
+  v = (v | (v << 4)) & 0x030c30c3;
+  v = (v | (v << 2)) & 0x09249249;
+  return v;
+}
+
+// Indices of `points` in Morton (Z-curve) order of their positions on a 1024^3 lattice over
+// their bounding box, ties in input order. Queries taken in this order are near their
+// predecessors: the tree's paths stay in cache and each closest triangle is a tight first bound
+// for the next query. Only the speed depends on the order, never the results.
+std::vector<std::uint32_t> spatialOrder(std::span<const Vec3> points) {
+  const std::size_t n = points.size();
+  std::vector<std::uint32_t> order(n);
+  std::iota(order.begin(), order.end(), 0u);
+  if (n < 4096 || n > std::numeric_limits<std::uint32_t>::max()) return order;
+  Vec3 lo = points[0], hi = points[0];
+  for (const Vec3& p : points) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  const Vec3 scale = (1023.0 / (hi - lo).cwiseMax(1e-300).array()).matrix();
+  std::vector<std::uint32_t> key(n), next_key(n), next_order(n);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                        const Vec3 q = (points[i] - lo).cwiseProduct(scale);
+                        key[i] = spreadBits(static_cast<std::uint32_t>(q.x())) |
+                                 spreadBits(static_cast<std::uint32_t>(q.y())) << 1 |
+                                 spreadBits(static_cast<std::uint32_t>(q.z())) << 2;
+                      }
+                    });
+  // Least-significant-digit radix sort, two stable passes of 15 bits.
+  for (int shift : {0, 15}) {
+    std::vector<std::size_t> start(1 << 15, 0);
+    for (std::size_t i = 0; i < n; ++i) ++start[(key[i] >> shift) & 0x7fff];
+    std::size_t sum = 0;
+    for (std::size_t& s : start) sum += std::exchange(s, sum);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t to = start[(key[i] >> shift) & 0x7fff]++;
+      next_key[to] = key[i];
+      next_order[to] = order[i];
+    }
+    key.swap(next_key);
+    order.swap(next_order);
+  }
+  return order;
+}
+
+// Runs body(order_begin, order_end) over consecutive ranges of [0, n), TBB-parallel, with
+// progress reported between chunks.
 template <class F>
 void forChunks(std::size_t n, const ProgressCallback& progress, std::string_view stage, F&& body) {
   constexpr std::size_t kChunk = 1 << 16;  // progress granularity; results do not depend on it
   for (std::size_t begin = 0; begin < n; begin += kChunk) {
     reportProgress(progress, static_cast<double>(begin) / std::max<std::size_t>(n, 1), stage);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(begin, std::min(n, begin + kChunk), 256),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                        for (std::size_t i = r.begin(); i != r.end(); ++i) body(i);
-                      });
+                      [&](const tbb::blocked_range<std::size_t>& r) { body(r.begin(), r.end()); });
   }
   reportProgress(progress, 1.0, stage);
 }
@@ -618,10 +759,16 @@ std::vector<double> SignedDistanceField::signedDistances(std::span<const Vec3> p
                                                          const ProgressCallback& progress) const {
   requireFinite(points);
   std::vector<double> out(points.size());
-  forChunks(points.size(), progress, "distances", [&](std::size_t i) {
-    const ClosestHit hit = impl_->closest(points[i]);
-    const double d = std::sqrt(hit.squared_distance);
-    out[i] = impl_->negative(points[i], hit) ? -d : d;
+  const std::vector<std::uint32_t> order = spatialOrder(points);
+  forChunks(points.size(), progress, "distances", [&](std::size_t begin, std::size_t end) {
+    int hint = -1;  // the previous query's triangle: only a first bound, never the answer
+    for (std::size_t k = begin; k != end; ++k) {
+      const Vec3& p = points[order[k]];
+      const ClosestHit hit = impl_->closest(p, INFINITY, hint);
+      hint = hit.triangle;
+      const double d = std::sqrt(hit.squared_distance);
+      out[order[k]] = impl_->negative(p, hit) ? -d : d;
+    }
   });
   return out;
 }
@@ -630,8 +777,16 @@ std::vector<DistanceQuery> SignedDistanceField::queries(std::span<const Vec3> po
                                                         const ProgressCallback& progress) const {
   requireFinite(points);
   std::vector<DistanceQuery> out(points.size());
-  forChunks(points.size(), progress, "distances",
-            [&](std::size_t i) { out[i] = impl_->toQuery(points[i], impl_->closest(points[i])); });
+  const std::vector<std::uint32_t> order = spatialOrder(points);
+  forChunks(points.size(), progress, "distances", [&](std::size_t begin, std::size_t end) {
+    int hint = -1;
+    for (std::size_t k = begin; k != end; ++k) {
+      const Vec3& p = points[order[k]];
+      const ClosestHit hit = impl_->closest(p, INFINITY, hint);
+      hint = hit.triangle;
+      out[order[k]] = impl_->toQuery(p, hit);
+    }
+  });
   return out;
 }
 

@@ -3,18 +3,25 @@
 
 #include <array>
 #include <limits>
+#include <utility>
 #include <vector>
 
 #include "distance/mesh_distance.hpp"
 
 namespace arteria {
 
-// Bounding-volume hierarchy node in depth-first order: an inner node's left child is the
-// next node, its right child is `first`; a leaf holds triangles [first, first + count).
+// Bounding-volume hierarchy node, 32 bytes. Siblings are stored side by side in one 64-byte
+// pair, so the two boxes tested at an inner node arrive in one cache line. The boxes are
+// floats rounded outward (one float step beyond the double box): half the memory of double
+// boxes, and still a conservative bound, since the float step dwarfs the rounding of the box
+// distance computed in double.
 struct BvhNode {
-  double lo[3], hi[3];
-  int first = 0;
-  int count = 0;  // > 0: leaf
+  float lo[3], hi[3];
+  int first = 0;  // inner: left child (right child: first + 1); leaf: first packed triangle
+  int count = 0;  // > 0: leaf of `count` triangles
+};
+struct alignas(64) BvhNodePair {
+  BvhNode node[2];
 };
 
 // Triangles in leaf order with their vertices inline, for cache locality.
@@ -22,6 +29,19 @@ struct PackedTriangle {
   Vec3 a, b, c;
   int id;     // index into the mesh's cells
   bool thin;  // sliver or needle: closest point by the robust path
+};
+
+// Bounding cylinder of packed triangle i (the in-plane circle about its centroid, zero
+// thickness): d^2 >= h^2 + (e - radius)^2 with h the height over the plane and e the in-plane
+// distance to the centre. Near a surface most triangles of the leaves visited lie beside the
+// closest one, at about the same height; the cylinder rejects them without the Voronoi-region
+// tests, where an AABB cannot (a tilted triangle's box reaches towards the point). One cache
+// line, apart from the vertices, which rejected triangles never touch.
+struct alignas(64) TriangleBound {
+  Vec3 centre;    // centroid
+  Vec3 normal;    // unit; zero for thin triangles (never rejected)
+  double radius;  // max |vertex - centre|; infinite for thin triangles
+  double scale;   // max |coordinate| of the vertices: sizes the rounding margin of the bound
 };
 
 // Far-field data of a node for the hierarchical winding number.
@@ -42,14 +62,21 @@ struct SignedDistanceField::Impl {
   SurfaceTopology topology;
   SignRule rule = SignRule::Pseudonormal;
   std::vector<Vec3> points;
-  std::vector<std::array<int, 3>> cells;   // original indices
-  std::vector<int> weld;                   // canonical point index per point
-  std::vector<Vec3> face_normal;           // unit, or zero for degenerate triangles
+  std::vector<std::array<int, 3>> cells;         // original indices
+  std::vector<int> weld;                         // canonical point index per point
+  std::vector<Vec3> face_normal;                 // unit, or zero for degenerate triangles
   std::vector<std::array<Vec3, 3>> edge_normal;  // per triangle edge k (k -> k+1), unnormalised
-  std::vector<Vec3> vertex_normal;         // per canonical point, angle-weighted, unnormalised
-  std::vector<BvhNode> nodes;
+  std::vector<Vec3> vertex_normal;  // per canonical point, angle-weighted, unnormalised
+  // Node i is pairs[i / 2].node[i % 2]; the root is node 0 (its pair partner is unused).
+  std::vector<BvhNodePair> pairs;
   std::vector<PackedTriangle> packed;
+  std::vector<TriangleBound> packed_bound;  // per packed triangle
+  std::vector<int> packed_index;            // position in `packed` per mesh cell (hints)
+  std::pair<Vec3, Vec3> bounds;             // exact bounding box of the surface (min, max), mm
   std::vector<WindingNode> winding_nodes;
+
+  const BvhNode& node(int i) const { return pairs[static_cast<std::size_t>(i) >> 1].node[i & 1]; }
+  int nodeCount() const { return static_cast<int>(2 * pairs.size()); }
 
   // Closest triangle with squared distance <= max_squared (ties: lowest cell index, so the
   // answer does not depend on traversal order or the hint). `hint` is a cell index to try

@@ -18,7 +18,9 @@ using namespace test_surfaces;
 double bruteForceDistance(const TriangleMesh& m, const Vec3& p) {
   double best = INFINITY;
   for (const auto& c : m.cells)
-    best = std::min(best, closestPointOnTriangle(p, m.points[c[0]], m.points[c[1]], m.points[c[2]]).squared_distance);
+    best = std::min(
+        best,
+        closestPointOnTriangle(p, m.points[c[0]], m.points[c[1]], m.points[c[2]]).squared_distance);
   return std::sqrt(best);
 }
 
@@ -41,19 +43,23 @@ TEST(ClosestPointOnTriangle, MatchesDenseSamplingAndClassifiesFeatures) {
     EXPECT_GT(std::sqrt(r.squared_distance), sampled - 0.05);
   }
   const Vec3 n = (b - a).cross(c - a).normalized();
-  EXPECT_EQ(closestPointOnTriangle(a + 0.3 * (b - a) + 0.2 * (c - a) + n, a, b, c).feature, ClosestFeature::Face);
+  EXPECT_EQ(closestPointOnTriangle(a + 0.3 * (b - a) + 0.2 * (c - a) + n, a, b, c).feature,
+            ClosestFeature::Face);
   const TriangleClosest on_vertex = closestPointOnTriangle(b, a, b, c);
   EXPECT_EQ(on_vertex.feature, ClosestFeature::Vertex);
   EXPECT_EQ(on_vertex.local, 1);
   EXPECT_EQ(on_vertex.squared_distance, 0.0);
-  const TriangleClosest beyond_edge = closestPointOnTriangle(0.5 * (b + c) + (c - b).cross(n), a, b, c);
+  const TriangleClosest beyond_edge =
+      closestPointOnTriangle(0.5 * (b + c) + (c - b).cross(n), a, b, c);
   EXPECT_EQ(beyond_edge.feature, ClosestFeature::Edge);
   EXPECT_EQ(beyond_edge.local, 1);
   // Zero-area triangle: its edges.
-  const TriangleClosest flat = closestPointOnTriangle(Vec3(0.5, 1, 0), Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(2, 0, 0));
+  const TriangleClosest flat =
+      closestPointOnTriangle(Vec3(0.5, 1, 0), Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(2, 0, 0));
   EXPECT_NEAR(flat.squared_distance, 1.0, 1e-15);
   EXPECT_EQ(flat.feature, ClosestFeature::Edge);
-  const TriangleClosest point = closestPointOnTriangle(Vec3(0, 3, 4), Vec3(0, 0, 0), Vec3(0, 0, 0), Vec3(0, 0, 0));
+  const TriangleClosest point =
+      closestPointOnTriangle(Vec3(0, 3, 4), Vec3(0, 0, 0), Vec3(0, 0, 0), Vec3(0, 0, 0));
   EXPECT_EQ(point.squared_distance, 25.0);
 }
 
@@ -94,7 +100,8 @@ TEST(SignedDistanceField, RejectsBadInput) {
   EXPECT_THROW(SignedDistanceField{nan}, InvalidInput);
   TriangleMesh fin = tube(1, 1, 6, 1);
   fin.points.push_back(Vec3(3, 0, 0.5));
-  fin.cells.push_back({0, 6, static_cast<int>(fin.points.size()) - 1});  // third triangle on edge 0-6
+  fin.cells.push_back(
+      {0, 6, static_cast<int>(fin.points.size()) - 1});  // third triangle on edge 0-6
   try {
     SignedDistanceField f(fin);
     FAIL() << "non-manifold surface accepted";
@@ -124,7 +131,8 @@ TEST(SignedDistanceField, SphereMatchesAnalyticWithBothSignRules) {
   const int rings = 64, segments = 128;
   const TriangleMesh mesh = sphere(R, rings, segments);
   // Every point of the inscribed polyhedron is within this of the sphere.
-  const double tol = R * (1 - std::cos(std::numbers::pi / rings) * std::cos(std::numbers::pi / segments)) + 1e-12;
+  const double tol =
+      R * (1 - std::cos(std::numbers::pi / rings) * std::cos(std::numbers::pi / segments)) + 1e-12;
   SignedDistanceField winding(mesh);
   EXPECT_EQ(winding.signRule(), SignRule::WindingNumber);
   SignedDistanceOptions po;
@@ -247,7 +255,8 @@ TEST(SignedDistanceField, MatchesBruteForceOnRandomAndDegenerateMeshes) {
   for (int t = 0; t < 300; ++t) {
     const Vec3 c = randomPoint(rng, Vec3::Constant(-10), Vec3::Constant(10));
     const int base = static_cast<int>(soup.points.size());
-    for (int k = 0; k < 3; ++k) soup.points.push_back(c + randomPoint(rng, Vec3::Constant(-2), Vec3::Constant(2)));
+    for (int k = 0; k < 3; ++k)
+      soup.points.push_back(c + randomPoint(rng, Vec3::Constant(-2), Vec3::Constant(2)));
     soup.cells.push_back({base, base + 1, base + 2});
   }
   // Slivers, zero-area and collinear triangles, duplicate vertices.
@@ -260,8 +269,8 @@ TEST(SignedDistanceField, MatchesBruteForceOnRandomAndDegenerateMeshes) {
     const double kind = t % 4;
     if (kind == 0) soup.points.push_back(a + 0.37 * (b - a));                        // collinear
     if (kind == 1) soup.points.push_back(a + 0.5 * (b - a) + Vec3(1e-9, -1e-9, 0));  // sliver
-    if (kind == 2) soup.points.push_back(b);                                          // repeated position
-    if (kind == 3) soup.points.push_back(a + Vec3(1e-13, 0, 0));                      // near-duplicate
+    if (kind == 2) soup.points.push_back(b);                      // repeated position
+    if (kind == 3) soup.points.push_back(a + Vec3(1e-13, 0, 0));  // near-duplicate
     soup.cells.push_back({base, base + 1, base + 2});
   }
   SignedDistanceOptions options;
@@ -283,6 +292,66 @@ TEST(SignedDistanceField, MatchesBruteForceOnRandomAndDegenerateMeshes) {
       const DistanceQuery q = f.query(a + Vec3(0, 0, 5));
       EXPECT_NEAR(q.distance, bruteForceDistance(soup, a + Vec3(0, 0, 5)), 1e-12);
       EXPECT_NEAR((q.closest - (a + Vec3(0, 0, 5))).norm(), q.distance, 1e-12);
+    }
+  }
+}
+
+// Batch queries run in a space-filling-curve order, each hinted with its predecessor's
+// triangle, and prune triangles with bounding cylinders: none of that may change an answer.
+// Against brute force over every triangle, bit for bit (same arithmetic per triangle; ties to
+// the lowest cell index), on a soup of slivers and repeated vertices, with points on vertices
+// and edges and many points at equal distance from several triangles.
+TEST(SignedDistanceField, BatchQueriesEqualBruteForceBitForBit) {
+  std::mt19937 rng(11);
+  TriangleMesh soup = torus(6, 2, 24, 10);
+  for (int t = 0; t < 200; ++t) {
+    const Vec3 a = randomPoint(rng, Vec3::Constant(-9), Vec3::Constant(9));
+    const Vec3 b = a + randomPoint(rng, Vec3::Constant(-2), Vec3::Constant(2));
+    const int base = static_cast<int>(soup.points.size());
+    soup.points.push_back(a);
+    soup.points.push_back(b);
+    soup.points.push_back(t % 2
+                              ? Vec3(a + 0.5 * (b - a) + Vec3(1e-9, -1e-9, 0))
+                              : Vec3(a + randomPoint(rng, Vec3::Constant(-1), Vec3::Constant(1))));
+    soup.cells.push_back({base, base + 1, base + 2});
+  }
+  std::vector<Vec3> pts;
+  for (int n = 0; n < 6000; ++n)
+    pts.push_back(randomPoint(rng, Vec3::Constant(-11), Vec3::Constant(11)));
+  for (std::size_t c = 0; c < soup.cells.size(); ++c) {
+    const Vec3& a = soup.points[soup.cells[c][0]];
+    const Vec3& b = soup.points[soup.cells[c][1]];
+    pts.push_back(a);
+    pts.push_back(0.5 * (a + b));
+    pts.push_back(a + Vec3(0, 0, 3));
+  }
+  for (int n = 0; n < 200; ++n)
+    pts.push_back(Vec3(0, 0, 0.25 * n - 25));  // on the torus axis: ties
+  SignedDistanceOptions options;
+  options.reject_non_manifold = false;
+  options.sign = SignRule::Unsigned;
+  for (int leaf : {1, 4, 8}) {
+    options.leaf_size = leaf;
+    const SignedDistanceField f(soup, options);
+    const std::vector<DistanceQuery> batch = f.queries(pts);
+    const std::vector<double> distances = f.signedDistances(pts);
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      double best = INFINITY;
+      int triangle = -1;
+      for (std::size_t c = 0; c < soup.cells.size(); ++c) {
+        const auto& t = soup.cells[c];
+        const double d2 =
+            closestPointOnTriangle(pts[i], soup.points[t[0]], soup.points[t[1]], soup.points[t[2]])
+                .squared_distance;
+        if (d2 < best) best = d2, triangle = static_cast<int>(c);
+      }
+      ASSERT_EQ(batch[i].distance, std::sqrt(best)) << i;
+      ASSERT_EQ(batch[i].triangle, triangle) << i;
+      ASSERT_EQ(distances[i], batch[i].distance) << i;
+      const DistanceQuery single = f.query(pts[i]);
+      ASSERT_EQ(single.triangle, batch[i].triangle) << i;
+      ASSERT_EQ(single.closest, batch[i].closest) << i;
+      ASSERT_EQ(single.feature, batch[i].feature) << i;
     }
   }
 }
