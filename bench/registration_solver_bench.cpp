@@ -3,6 +3,9 @@
 // (n³ voxels, (n/2)³ nodes, 3 unknowns per node + intensity).
 #include <benchmark/benchmark.h>
 
+#include <tbb/global_control.h>
+
+#include "registration/node_multigrid.hpp"
 #include "registration/registration.hpp"
 #include "registration/registration_test_util.hpp"
 
@@ -30,6 +33,62 @@ static void run(benchmark::State& state, LinearSolver solver) {
 }
 static void BM_Cholmod(benchmark::State& s) { run(s, LinearSolver::Cholmod); }
 static void BM_Pcg(benchmark::State& s) { run(s, LinearSolver::Pcg); }
+
+// The solver kernels on one thread (a shared machine's load moves wall times a lot; these
+// are the numbers to compare between versions): Arg n = n³ nodes, 4 unknowns per node, the
+// regulariser ΔᵀΔ and symmetric data blocks of the registration's pattern.
+namespace {
+using namespace arteria::registration_detail;
+NodeMultigrid makeHierarchy(int n) {
+  const std::array<int, 3> s{n, n, n};
+  std::vector<Eigen::Triplet<double>> trip;
+  const long count = long(n) * n * n, stride[3] = {1, n, long(n) * n};
+  for (long v = 0; v < count; ++v) {
+    const long idx[3] = {v % n, (v / n) % n, v / (long(n) * n)};
+    for (int a = 0; a < 3; ++a) {
+      long lo = idx[a] > 0 ? v - stride[a] : -1, hi = idx[a] < n - 1 ? v + stride[a] : -1;
+      if (lo < 0) lo = hi;
+      if (hi < 0) hi = lo;
+      trip.emplace_back(v, lo, 1.0);
+      trip.emplace_back(v, hi, 1.0);
+      trip.emplace_back(v, v, -2.0);
+    }
+  }
+  Eigen::SparseMatrix<double> d(count, count);
+  d.setFromTriplets(trip.begin(), trip.end());
+  NodeMultigrid mg(s, 4, SparseRowMajor(d.transpose() * d));
+  for (int l = 0; l < mg.levels(); ++l) {
+    auto& op = mg.op(l);
+    op.blocks.assign(op.nodeCount() * kStoredOffsets * 16, 0.01f);
+    for (std::size_t v = 0; v < op.nodeCount(); ++v)
+      for (int c = 0; c < 4; ++c) op.blocks[v * kStoredOffsets * 16 + c * 5] = 1.0f;
+  }
+  mg.setRegularisation(200.0, 1e-6, {1, 1, 1, 1});
+  mg.finalise();
+  return mg;
+}
+}  // namespace
+
+static void BM_OperatorApply(benchmark::State& state) {
+  tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  NodeMultigrid mg = makeHierarchy(static_cast<int>(state.range(0)));
+  std::vector<double> x(mg.op(0).size(), 1.0), y;
+  for (auto _ : state) {
+    mg.op(0).apply(x, y);
+    benchmark::DoNotOptimize(y.data());
+  }
+}
+static void BM_MultigridCycle(benchmark::State& state) {
+  tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  NodeMultigrid mg = makeHierarchy(static_cast<int>(state.range(0)));
+  std::vector<double> r(mg.op(0).size(), 1.0), z;
+  for (auto _ : state) {
+    mg.vcycle(r, z);
+    benchmark::DoNotOptimize(z.data());
+  }
+}
+BENCHMARK(BM_OperatorApply)->Arg(33)->Arg(65)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MultigridCycle)->Arg(33)->Arg(65)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Cholmod)->Arg(8)->Arg(12)->Arg(16)->Arg(20)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_Pcg)->Arg(8)->Arg(12)->Arg(16)->Arg(20)->Arg(32)->Arg(64)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK_MAIN();

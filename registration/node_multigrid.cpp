@@ -83,15 +83,13 @@ struct RowKernel {
           const int o = 9 * (dz + 1) + 3 * (dy + 1) + (dx + 1);
           const std::size_t m = n + dz * sz + dy * sy + dx;
           const double* xm = x + m * B;
-          if (o >= 13) {
-            const float* blk = blocks + (n * kStoredOffsets + (o - 13)) * bb;
-            for (int r = 0; r < B; ++r)
-              for (int c = 0; c < B; ++c) acc[r] += blk[r * B + c] * xm[c];
-          } else {
-            const float* blk = blocks + (m * kStoredOffsets + (13 - o)) * bb;
-            for (int c = 0; c < B; ++c)
-              for (int r = 0; r < B; ++r) acc[r] += blk[c * B + r] * xm[c];
-          }
+          // Blocks are symmetric (see NodeOperator::blocks), so the backward block — the
+          // transpose of the neighbour's forward one — is that block itself, and both
+          // read it along contiguous rows.
+          const float* blk = blocks + (o >= 13 ? n * kStoredOffsets + (o - 13)
+                                               : m * kStoredOffsets + (13 - o)) * bb;
+          for (int c = 0; c < B; ++c)
+            for (int r = 0; r < B; ++r) acc[r] += blk[c * B + r] * xm[c];
         }
     if (op.scalar.size() == 1) {
       const SparseRowMajor& m = op.scalar[0];
@@ -182,6 +180,7 @@ NodeMultigrid::NodeMultigrid(const std::array<int, 3>& fine_nodes, int unknowns,
     factor_.push_back(f);
   }
   diag_inverse_.resize(ops_.size());
+  scratch_.resize(ops_.size());
 }
 
 void NodeMultigrid::setRegularisation(double lambda, double epsilon,
@@ -241,30 +240,35 @@ void NodeMultigrid::sweep(int level, const std::vector<double>& b, std::vector<d
   const NodeOperator& op = ops_[level];
   const int nb = op.unknowns, bb = nb * nb;
   const auto& s = op.nodes;
-  const int period[3] = {s[0] > 1 ? 3 : 1, s[1] > 1 ? 3 : 1, s[2] > 1 ? 3 : 1};
-  const int colours = period[0] * period[1] * period[2];
+  // Planes across the outermost axis with more than one node, in three colours: planes
+  // of one colour are 3 apart, beyond the stencil radius (2), so they update in parallel;
+  // within a plane, nodes update one after another in memory order (reversed for the
+  // backward sweep, which makes it the adjoint of the forward one). Node-by-node colours
+  // would give the same independence, but reading the neighbours' blocks out of order
+  // made such a sweep several times slower than a product with A.
+  const int axis = s[2] > 1 ? 2 : s[1] > 1 ? 1 : 0;
+  const std::size_t plane_size = axis == 2 ? std::size_t(s[0]) * s[1] : axis == 1 ? s[0] : 1;
+  const int planes = s[axis];
   const double* inv = diag_inverse_[level].data();
-  for (int step = 0; step < colours; ++step) {
-    const int colour = forward ? step : colours - 1 - step;
-    const int ci = colour % period[0], cj = (colour / period[0]) % period[1],
-              ck = colour / (period[0] * period[1]);
-    const int rows_j = (s[1] - cj + period[1] - 1) / period[1];
-    const int rows_k = (s[2] - ck + period[2] - 1) / period[2];
-    // Nodes of one colour share no coupling (stencil radius ≤ 2 < period), so they update
-    // independently and the result does not depend on the order or the thread count.
-    tbb::parallel_for(0, rows_j * rows_k, [&](int row) {
-      const int j = cj + (row % rows_j) * period[1], k = ck + (row / rows_j) * period[2];
-      for (int i = ci; i < s[0]; i += period[0]) {
-        const std::size_t n = (std::size_t(k) * s[1] + j) * s[0] + i;
-        double ax[4], res[4];
-        op.applyRow(n, x.data(), ax);
-        for (int c = 0; c < nb; ++c) res[c] = b[n * nb + c] - ax[c];
-        for (int r = 0; r < nb; ++r) {
-          double d = 0;
-          for (int c = 0; c < nb; ++c) d += inv[n * bb + r * nb + c] * res[c];
-          x[n * nb + r] += d;
-        }
-      }
+  auto update = [&](std::size_t n) {
+    double ax[4], res[4];
+    op.applyRow(n, x.data(), ax);
+    for (int c = 0; c < nb; ++c) res[c] = b[n * nb + c] - ax[c];
+    for (int r = 0; r < nb; ++r) {
+      double d = 0;
+      for (int c = 0; c < nb; ++c) d += inv[n * bb + r * nb + c] * res[c];
+      x[n * nb + r] += d;
+    }
+  };
+  for (int step = 0; step < 3; ++step) {
+    const int colour = forward ? step : 2 - step;
+    const int count = (planes - colour + 2) / 3;
+    tbb::parallel_for(0, count, [&](int p) {
+      const std::size_t first = (colour + 3 * std::size_t(p)) * plane_size;
+      if (forward)
+        for (std::size_t n = first; n < first + plane_size; ++n) update(n);
+      else
+        for (std::size_t n = first + plane_size; n-- > first;) update(n);
     });
   }
 }
@@ -283,7 +287,7 @@ void NodeMultigrid::cycle(int level, const std::vector<double>& b, std::vector<d
     for (int s = 0; s < sweeps; ++s) sweep(level, b, x, false);
     return;
   }
-  std::vector<double> ax, bc, xc, correction;
+  auto& [ax, bc, xc, correction, rc, ec] = scratch_[level];
   op.apply(x, ax);
   tbb::parallel_for(std::size_t{0}, ax.size(), [&](std::size_t i) { ax[i] = b[i] - ax[i]; });
   applyPerComponent(restrict_[level], ax, bc, op.unknowns);
@@ -293,7 +297,6 @@ void NodeMultigrid::cycle(int level, const std::vector<double>& b, std::vector<d
   // level lets the convergence degrade with the grid size; coarse levels have 1/8 of the
   // nodes, so the second visit costs little.
   if (level + 2 < levels()) {
-    std::vector<double> rc, ec;
     ops_[level + 1].apply(xc, rc);
     for (std::size_t i = 0; i < rc.size(); ++i) rc[i] = bc[i] - rc[i];
     cycle(level + 1, rc, ec, sweeps);

@@ -38,6 +38,8 @@ struct NodeOperator {
   // the unknowns of node n + offset(13 + o). Float halves the memory and bandwidth of the
   // largest array (245 MiB at 65³ nodes); its rounding (1e-7) is far below the solver
   // tolerance, and the matrix stays exactly symmetric because each pair is stored once.
+  // Every block must itself be symmetric, as the data term's are (each voxel adds
+  // w_n w_m a aᵀ to block (n, m)): the products use a block for its transpose.
   std::vector<float> blocks;
   // Scalar node matrices, one per distinct component weight: λ w_c G + ε M.
   std::vector<SparseRowMajor> scalar;
@@ -82,9 +84,10 @@ class NodeMultigrid {
   // (block Jacobi / Gauss-Seidel) and factorises the coarsest level.
   void finalise();
 
-  // z = W-cycle(r) ≈ A⁻¹ r (node_multigrid.cpp says why W): `sweeps` colour-ordered block Gauss-Seidel sweeps before
-  // (colours forward) and after (colours backward) the coarse correction, so the
-  // preconditioner is symmetric; deterministic at any thread count.
+  // z = W-cycle(r) ≈ A⁻¹ r (node_multigrid.cpp says why W): `sweeps` block Gauss-Seidel
+  // sweeps (three colours of node planes, sequential within a plane) before and, in the
+  // reverse order, after the coarse correction, so the preconditioner is symmetric;
+  // deterministic at any thread count.
   void vcycle(const std::vector<double>& r, std::vector<double>& z, int sweeps = 1) const;
   // z = (node diagonal blocks of A)⁻¹ r on the fine level.
   void blockJacobi(const std::vector<double>& r, std::vector<double>& z) const;
@@ -100,6 +103,12 @@ class NodeMultigrid {
   std::vector<std::vector<double>> diag_inverse_;   // per level, nodeCount × B×B
   Eigen::LLT<Eigen::MatrixXd> coarsest_;
   bool coarsest_direct_ = false;
+  // Per-level work vectors of the cycle, kept between calls: fresh multi-MiB vectors per
+  // cycle cost more in page faults than the arithmetic on the coarse levels.
+  struct Scratch {
+    std::vector<double> residual, coarse_rhs, coarse_x, correction, coarse_residual, coarse_e;
+  };
+  mutable std::vector<Scratch> scratch_;
 };
 
 // Sum of f(i) for i in [0, n) in fixed chunks summed in a fixed order: the same bits at any

@@ -174,8 +174,12 @@ TEST(NodeMultigrid, PcgConvergesInFewIterationsWhereJacobiDoesNot) {
       std::cout << "data " << data << ", " << size << "^3 nodes: multigrid " << mg_its
                 << " iterations, block Jacobi " << jacobi_its << "\n";
       EXPECT_LE(mg_its, 25);
-      if (size > 9) EXPECT_GT(jacobi_its, 4 * mg_its);
-      if (previous) EXPECT_LE(mg_its, previous + 4);  // nearly independent of the size
+      if (size > 9) {
+        EXPECT_GT(jacobi_its, 4 * mg_its);
+      }
+      if (previous) {
+        EXPECT_LE(mg_its, previous + 4);  // nearly independent of the size
+      }
       previous = mg_its;
     }
   }
