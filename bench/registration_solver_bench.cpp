@@ -41,22 +41,7 @@ namespace {
 using namespace arteria::registration_detail;
 NodeMultigrid makeHierarchy(int n) {
   const std::array<int, 3> s{n, n, n};
-  std::vector<Eigen::Triplet<double>> trip;
-  const long count = long(n) * n * n, stride[3] = {1, n, long(n) * n};
-  for (long v = 0; v < count; ++v) {
-    const long idx[3] = {v % n, (v / n) % n, v / (long(n) * n)};
-    for (int a = 0; a < 3; ++a) {
-      long lo = idx[a] > 0 ? v - stride[a] : -1, hi = idx[a] < n - 1 ? v + stride[a] : -1;
-      if (lo < 0) lo = hi;
-      if (hi < 0) hi = lo;
-      trip.emplace_back(v, lo, 1.0);
-      trip.emplace_back(v, hi, 1.0);
-      trip.emplace_back(v, v, -2.0);
-    }
-  }
-  Eigen::SparseMatrix<double> d(count, count);
-  d.setFromTriplets(trip.begin(), trip.end());
-  NodeMultigrid mg(s, 4, SparseRowMajor(d.transpose() * d));
+  NodeMultigrid mg(s, 4, mirroredLaplacianSquared(s, {1.0, 1.0, 1.0}));
   for (int l = 0; l < mg.levels(); ++l) {
     auto& op = mg.op(l);
     op.blocks.assign(op.nodeCount() * kStoredOffsets * 16, 0.01f);

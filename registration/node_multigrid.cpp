@@ -51,6 +51,28 @@ int stencilRadius(const SparseRowMajor& m, const std::array<int, 3>& nodes) {
 
 }  // namespace
 
+SparseRowMajor mirroredLaplacianSquared(const std::array<int, 3>& s,
+                                        const std::array<double, 3>& weight) {
+  const long count = long(s[0]) * s[1] * s[2];
+  const long stride[3] = {1, s[0], long(s[0]) * s[1]};
+  std::vector<Eigen::Triplet<double>> trip;
+  for (long n = 0; n < count; ++n) {
+    const int idx[3] = {int(n % s[0]), int((n / s[0]) % s[1]), int(n / stride[2])};
+    for (int a = 0; a < 3; ++a) {
+      if (s[a] < 2 || weight[a] == 0) continue;
+      long lo = idx[a] > 0 ? n - stride[a] : -1, hi = idx[a] < s[a] - 1 ? n + stride[a] : -1;
+      if (lo < 0) lo = hi;
+      if (hi < 0) hi = lo;
+      trip.emplace_back(n, lo, weight[a]);
+      trip.emplace_back(n, hi, weight[a]);
+      trip.emplace_back(n, n, -2 * weight[a]);
+    }
+  }
+  Eigen::SparseMatrix<double> delta(count, count);
+  delta.setFromTriplets(trip.begin(), trip.end());
+  return SparseRowMajor(delta.transpose() * delta);
+}
+
 long NodeOperator::neighbour(std::size_t n, int dx, int dy, int dz) const {
   const auto& s = nodes;
   const int i = n % s[0], j = (n / s[0]) % s[1], k = n / (std::size_t(s[0]) * s[1]);

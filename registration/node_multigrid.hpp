@@ -26,6 +26,12 @@ namespace arteria::registration_detail {
 
 using SparseRowMajor = Eigen::SparseMatrix<double, Eigen::RowMajor>;
 
+// ΔᵀΔ on a box of nodes, Δ = Σ_a weight_a (x[n+a] − 2 x[n] + x[n−a]) in grid units over
+// the axes with ≥ 2 nodes, a missing neighbour mirrored (so only constants are in the null
+// space). Stencil radius 2.
+SparseRowMajor mirroredLaplacianSquared(const std::array<int, 3>& nodes,
+                                        const std::array<double, 3>& weight);
+
 // Stencil offsets 0..26 are (dx, dy, dz) ∈ {-1,0,1}³ with o = 9(dz+1) + 3(dy+1) + (dx+1);
 // o ≥ 13 (self and the 13 "forward" neighbours, whose linear index is not smaller) are
 // stored; a backward block is the transpose of the forward block stored at the neighbour.

@@ -10,26 +10,8 @@
 namespace arteria::registration_detail {
 namespace {
 
-// ΔᵀΔ on a node box with mirrored boundary neighbours, as the registration builds it.
 SparseRowMajor biharmonic(const std::array<int, 3>& s) {
-  std::vector<Eigen::Triplet<double>> trip;
-  const long count = long(s[0]) * s[1] * s[2];
-  for (long n = 0; n < count; ++n) {
-    const int idx[3] = {int(n % s[0]), int((n / s[0]) % s[1]), int(n / (long(s[0]) * s[1]))};
-    const long stride[3] = {1, s[0], long(s[0]) * s[1]};
-    for (int a = 0; a < 3; ++a) {
-      if (s[a] < 2) continue;
-      long lo = idx[a] > 0 ? n - stride[a] : -1, hi = idx[a] < s[a] - 1 ? n + stride[a] : -1;
-      if (lo < 0) lo = hi;
-      if (hi < 0) hi = lo;
-      trip.emplace_back(n, lo, 1.0);
-      trip.emplace_back(n, hi, 1.0);
-      trip.emplace_back(n, n, -2.0);
-    }
-  }
-  Eigen::SparseMatrix<double> d(count, count);
-  d.setFromTriplets(trip.begin(), trip.end());
-  return SparseRowMajor(d.transpose() * d);
+  return mirroredLaplacianSquared(s, {1.0, 1.0, 1.0});
 }
 
 // A random "image": sample points with positions in fine-node units and random rows a.

@@ -477,24 +477,9 @@ class LevelProblem {
     double hmin = 1e300;
     for (int a = 0; a < dims_; ++a)
       if (s[a] > 1) hmin = std::min(hmin, level_.grid.spacing[a]);
-    std::vector<Eigen::Triplet<double>> trip;
-    for (std::size_t n = 0; n < node_count_; ++n) {
-      for (int a = 0; a < dims_; ++a) {
-        if (s[a] < 2) continue;
-        const double wa = std::pow(hmin / level_.grid.spacing[a], 2);
-        const int d[3] = {a == 0, a == 1, a == 2};
-        long lo = neighbour(n, -d[0], -d[1], -d[2]);
-        long hi = neighbour(n, d[0], d[1], d[2]);
-        if (lo < 0) lo = hi;
-        if (hi < 0) hi = lo;
-        trip.emplace_back(n, lo, wa);
-        trip.emplace_back(n, hi, wa);
-        trip.emplace_back(n, n, -2 * wa);
-      }
-    }
-    Eigen::SparseMatrix<double> delta(node_count_, node_count_);
-    delta.setFromTriplets(trip.begin(), trip.end());
-    lap2_ = Eigen::SparseMatrix<double, Eigen::RowMajor>(delta.transpose() * delta);
+    std::array<double, 3> weight{0, 0, 0};
+    for (int a = 0; a < dims_; ++a) weight[a] = std::pow(hmin / level_.grid.spacing[a], 2);
+    lap2_ = registration_detail::mirroredLaplacianSquared(s, weight);
     double sum = 0;
     for (std::size_t n = 0; n < node_count_; ++n) sum += lap2_.coeff(n, n);
     lap2_diag_mean_ = sum / node_count_;
