@@ -32,7 +32,7 @@ struct Carry {
   Vec3 point = Vec3::Zero();
   double clear = 0;  // no surface within this radius of `point`
   bool negative = false;
-  int hint = -1;     // a nearby triangle, for the pseudonormal rule's unbounded queries
+  int hint = -1;  // a nearby triangle, for the pseudonormal rule's unbounded queries
 };
 
 bool carried(const Carry& c, const Vec3& p, double clear) {
@@ -43,17 +43,22 @@ bool carried(const Carry& c, const Vec3& p, double clear) {
 // tight bound, so little of the tree is visited; the hint does not change the answer).
 BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g, const Mat3& m,
                       double band, const std::array<int, 3>& lo, const std::array<int, 3>& hi,
-                      Carry& carry, ImageF& out) {
+                      Carry& carry, std::vector<int>& leaves, ImageF& out) {
   BlockCounts counts;
   const bool narrow = std::isfinite(band);
   const bool winding = f.rule == SignRule::WindingNumber;
-  const Vec3 centre_index(0.5 * (lo[0] + hi[0] - 1), 0.5 * (lo[1] + hi[1] - 1), 0.5 * (lo[2] + hi[2] - 1));
+  const Vec3 centre_index(0.5 * (lo[0] + hi[0] - 1), 0.5 * (lo[1] + hi[1] - 1),
+                          0.5 * (lo[2] + hi[2] - 1));
   const Vec3 centre = g.origin + m * centre_index;
-  const double half_diagonal = 0.5 * (m * Vec3(hi[0] - lo[0] - 1, hi[1] - lo[1] - 1, hi[2] - lo[2] - 1)).norm();
-  const std::size_t voxels = static_cast<std::size_t>(hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
+  const double half_diagonal =
+      0.5 * (m * Vec3(hi[0] - lo[0] - 1, hi[1] - lo[1] - 1, hi[2] - lo[2] - 1)).norm();
+  const std::size_t voxels =
+      static_cast<std::size_t>(hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
 
-  double centre_clear = 0;  // known surface-free radius around the centre
-  if (narrow || winding) {
+  // Known surface-free radius around the centre: its exact distance, or band + half_diagonal
+  // when farther (then the whole block is beyond the band).
+  double centre_clear;
+  {
     const double bound = narrow ? band + half_diagonal : INFINITY;
     const ClosestHit hit = f.closest(centre, bound * bound, carry.hint);
     centre_clear = hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : bound;
@@ -80,11 +85,27 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
     counts.clamped = voxels;
     return counts;
   }
+  // Every voxel is within centre_clear + half_diagonal of the surface, and needs its closest
+  // triangle only up to `reach` (the band, when its bounded query does not need farther ones):
+  // only leaves within reach + half_diagonal of the centre can hold it. Gathered once, they
+  // replace a descent of the tree per voxel; when they are many (far from the surface without
+  // a band) the descent is cheaper. Either way the answer is the same.
+  // Pseudonormal rule: a block holding surface needs every voxel's own sign, beyond the band too.
+  const bool bounded = narrow && (f.rule != SignRule::Pseudonormal || centre_clear > half_diagonal);
+  const double reach =
+      bounded ? std::min(band, centre_clear + half_diagonal) : centre_clear + half_diagonal;
+  constexpr std::size_t kMaxGathered = 96;
+  leaves.clear();
+  f.gatherLeaves(centre, (reach + half_diagonal) * (1 + 1e-9), leaves);
+  const bool gathered = leaves.size() <= kMaxGathered;
+  auto closest = [&](const Vec3& p, double max_squared, int h) {
+    return gathered ? f.closestAmong(p, leaves, max_squared, h) : f.closest(p, max_squared, h);
+  };
   const bool block_sign = winding && centre_clear > half_diagonal;
   const bool block_negative = block_sign && centreNegative();
   if (!block_sign) carry.valid = false;
   int hint = carry.hint;
-  int centre_sign = -1;  // pseudonormal rule: centre's sign once needed (1: negative)
+  int centre_sign = -1;          // pseudonormal rule: centre's sign once needed (1: negative)
   Carry slice_start, row_start;  // first voxel of the previous slice / row, winding rule
   for (int k = lo[2]; k < hi[2]; ++k)
     for (int j = lo[1]; j < hi[1]; ++j) {
@@ -96,8 +117,7 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
         if (f.rule == SignRule::Pseudonormal) {
           // In a block clear of the surface, voxels beyond the band take the centre's sign
           // (as in far blocks), so a bounded query suffices.
-          const bool bounded = narrow && centre_clear > half_diagonal;
-          const ClosestHit hit = f.closest(p, bounded ? band * band : INFINITY, hint);
+          const ClosestHit hit = closest(p, bounded ? band * band : INFINITY, hint);
           if (hit.triangle >= 0) {
             hint = hit.triangle;
             d = std::sqrt(hit.squared_distance);
@@ -108,7 +128,7 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
             negative = centre_sign == 1;
           }
         } else {
-          const ClosestHit hit = f.closest(p, narrow ? band * band : INFINITY, hint);
+          const ClosestHit hit = closest(p, bounded ? band * band : INFINITY, hint);
           if (hit.triangle >= 0) hint = hit.triangle;
           d = hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : INFINITY;
           const double clear = std::min(d, band);
@@ -146,7 +166,8 @@ ImageF signedDistanceVolume(const SignedDistanceField& field, const ImageGeometr
                             const ProgressCallback& progress) {
   const auto start = std::chrono::steady_clock::now();
   if (const std::string why = grid.validate(); !why.empty()) throw InvalidInput("grid", why);
-  if (const std::string why = options.validate(); !why.empty()) throw InvalidOption("DistanceVolumeOptions", why);
+  if (const std::string why = options.validate(); !why.empty())
+    throw InvalidOption("DistanceVolumeOptions", why);
   ImageF out(grid, 1, 0.0f);
   const Mat3 m = grid.indexToPhysicalMatrix();
   std::array<int, 3> blocks;
@@ -157,12 +178,14 @@ ImageF signedDistanceVolume(const SignedDistanceField& field, const ImageGeometr
     // One task per row of blocks, filled in order (the carry makes the row sequential).
     tbb::parallel_for(0, blocks[1], [&](int jb) {
       Carry carry;
+      std::vector<int> leaves;  // scratch of fillBlock
       for (int ib = 0; ib < blocks[0]; ++ib) {
         const std::array<int, 3> lo{ib * kBlock, jb * kBlock, kb * kBlock};
-        const std::array<int, 3> hi{std::min(grid.size[0], lo[0] + kBlock), std::min(grid.size[1], lo[1] + kBlock),
+        const std::array<int, 3> hi{std::min(grid.size[0], lo[0] + kBlock),
+                                    std::min(grid.size[1], lo[1] + kBlock),
                                     std::min(grid.size[2], lo[2] + kBlock)};
         counts[(static_cast<std::size_t>(kb) * blocks[1] + jb) * blocks[0] + ib] =
-            fillBlock(field.impl(), grid, m, options.band_mm, lo, hi, carry, out);
+            fillBlock(field.impl(), grid, m, options.band_mm, lo, hi, carry, leaves, out);
       }
     });
   }
@@ -170,8 +193,10 @@ ImageF signedDistanceVolume(const SignedDistanceField& field, const ImageGeometr
   if (summary) {
     *summary = {};
     summary->sign = field.signRule();
-    for (const BlockCounts& c : counts) summary->exact_voxels += c.exact, summary->clamped_voxels += c.clamped;
-    summary->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    for (const BlockCounts& c : counts)
+      summary->exact_voxels += c.exact, summary->clamped_voxels += c.clamped;
+    summary->seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   return out;
 }

@@ -254,6 +254,19 @@ void analyse(SignedDistanceField::Impl& impl) {
     topo.components += findRoot(parent, static_cast<int>(t)) == static_cast<int>(t);
 }
 
+// Lower bound on the squared distance from p to the vertices' hull under a node's disc; the
+// margin (1e-10 of the coordinates' size) is far above the rounding of the bound and of the
+// exact distances, so a triangle at the best distance is never pruned.
+[[gnu::always_inline]] inline double discDistanceSquared(const NodeDisc& d, const Vec3& p,
+                                                         double p_scale) {
+  const Vec3 pc = p - d.centre;
+  const double h_raw = d.normal.dot(pc);
+  const double margin = 1e-10 * (p_scale + d.scale);
+  const double h = std::max(std::abs(h_raw) - d.thickness - margin, 0.0);
+  const double e = std::max((pc - h_raw * d.normal).norm() - d.radius - margin, 0.0);
+  return h * h + e * e;
+}
+
 double boxDistanceSquared(const BvhNode& n, const Vec3& p) {
   double d2 = 0;
   for (int a = 0; a < 3; ++a) {
@@ -361,8 +374,9 @@ void buildBvh(SignedDistanceField::Impl& impl) {
   };
   impl.pairs.clear();
   impl.pairs.reserve(nt / leaf + 2);
-  impl.pairs.emplace_back();                     // the root and an unused partner
-  std::vector<std::array<Vec3, 2>> node_box(2);  // double boxes, for the winding radii
+  impl.pairs.emplace_back();                      // the root and an unused partner
+  std::vector<std::array<Vec3, 2>> node_box(2);   // double boxes, for the winding radii
+  std::vector<std::array<int, 2>> node_range(2);  // packed triangles under each node
   auto build = [&](auto&& self, int index, int begin, int end, int depth) -> void {
     Vec3 lo = Vec3::Constant(INFINITY), hi = Vec3::Constant(-INFINITY);
     Vec3 clo = lo, chi = hi;
@@ -375,6 +389,7 @@ void buildBvh(SignedDistanceField::Impl& impl) {
       chi = chi.cwiseMax(centroid[order[i]]);
     }
     node_box[index] = {lo, hi};
+    node_range[index] = {begin, end};
     auto node = [&]() -> BvhNode& { return impl.pairs[index >> 1].node[index & 1]; };
     for (int a = 0; a < 3; ++a) node().lo[a] = floatBelow(lo[a]), node().hi[a] = floatAbove(hi[a]);
     if (end - begin <= leaf) {
@@ -386,6 +401,7 @@ void buildBvh(SignedDistanceField::Impl& impl) {
     const int child = 2 * static_cast<int>(impl.pairs.size());
     impl.pairs.emplace_back();
     node_box.resize(child + 2);
+    node_range.resize(child + 2);
     node().first = child;
     self(self, child, begin, mid, depth + 1);
     self(self, child + 1, mid, end, depth + 1);
@@ -448,6 +464,28 @@ void buildBvh(SignedDistanceField::Impl& impl) {
     }
     w.radius = std::sqrt(r2);
   }
+
+  impl.discs.assign(count, NodeDisc{Vec3::Zero(), Vec3::Zero(), INFINITY, 0.0, 0.0});
+  for (int n = 0; n < count; ++n) {
+    if (n == 1) continue;
+    NodeDisc& d = impl.discs[n];
+    const auto [begin, end] = node_range[n];
+    const Vec3& an = impl.winding_nodes[n].area_normal;
+    // A folded node (the normals cancel) gets no preferred plane: a sphere.
+    d.normal = an.norm() > 0.5 * area[n] && area[n] > 0 ? Vec3(an.normalized()) : Vec3::Zero();
+    Vec3 sum = Vec3::Zero();
+    for (int i = begin; i < end; ++i) sum += impl.packed[i].a + impl.packed[i].b + impl.packed[i].c;
+    d.centre = sum / (3.0 * (end - begin));
+    d.radius = 0, d.thickness = 0, d.scale = 0;
+    for (int i = begin; i < end; ++i)
+      for (const Vec3* v : {&impl.packed[i].a, &impl.packed[i].b, &impl.packed[i].c}) {
+        const Vec3 vc = *v - d.centre;
+        const double h = d.normal.dot(vc);
+        d.thickness = std::max(d.thickness, std::abs(h));
+        d.radius = std::max(d.radius, (vc - h * d.normal).norm());
+        d.scale = std::max(d.scale, v->lpNorm<Eigen::Infinity>());
+      }
+  }
 }
 
 // Signed solid angle of triangle (a, b, c) seen from the origin (Van Oosterom & Strackee);
@@ -461,16 +499,26 @@ double solidAngle(const Vec3& a, const Vec3& b, const Vec3& c) {
 
 }  // namespace
 
-ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared, int hint) const {
+namespace {
+// The closest triangle found so far for one point, and the test of one more candidate: the
+// part shared by the tree search and by the search over a block's gathered leaves.
+struct ClosestSearch {
+  const SignedDistanceField::Impl& f;
+  const Vec3& p;
+  const double p_scale;
   ClosestHit best;
-  best.squared_distance = max_squared;
-  const double p_scale = p.lpNorm<Eigen::Infinity>();
-  auto consider = [&](int i) {
+  ClosestSearch(const SignedDistanceField::Impl& field, const Vec3& point, double max_squared)
+      : f(field), p(point), p_scale(point.lpNorm<Eigen::Infinity>()) {
+    best.squared_distance = max_squared;
+  }
+  // Packed triangle i; ties go to the lowest cell index, so the order of candidates never
+  // matters.
+  void consider(int i) {
     // Bounding-cylinder rejection. The margins (1e-12 on the height, 1e-7 on the in-plane
     // distance, whose square root amplifies the cancellation in |p - c|^2 - h^2) exceed the
     // rounding of the bound and of the exact distance by orders of magnitude, so a triangle at
     // the best distance (a tie) is never rejected.
-    const TriangleBound& bound = packed_bound[i];
+    const TriangleBound& bound = f.packed_bound[i];
     const Vec3 pc = p - bound.centre;
     const double h_raw = bound.normal.dot(pc);
     const double h = std::max(std::abs(h_raw) - 1e-12 * (p_scale + bound.scale), 0.0);
@@ -479,7 +527,7 @@ ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared,
                                   bound.radius - 1e-7 * (p_scale + bound.scale),
                               0.0);
     if (h * h + e * e > best.squared_distance) return;
-    const PackedTriangle& t = packed[i];
+    const PackedTriangle& t = f.packed[i];
     const TriangleClosest r = closestPoint(p, t.a, t.b, t.c, t.thin);
     if (r.squared_distance < best.squared_distance ||
         (r.squared_distance == best.squared_distance &&
@@ -488,7 +536,51 @@ ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared,
       best.triangle = t.id;
       best.local = r;
     }
-  };
+  }
+  void considerLeaf(const BvhNode& n) {
+    for (int i = n.first; i < n.first + n.count; ++i) consider(i);
+  }
+};
+}  // namespace
+
+ClosestHit SignedDistanceField::Impl::closestAmong(const Vec3& p, std::span<const int> leaves,
+                                                   double max_squared, int hint) const {
+  ClosestSearch search(*this, p, max_squared);
+  if (hint >= 0) search.consider(packed_index[hint]);
+  for (const int leaf : leaves) {
+    const BvhNode& n = node(leaf);
+    if (boxDistanceSquared(n, p) <= search.best.squared_distance &&
+        discDistanceSquared(discs[leaf], p, search.p_scale) <= search.best.squared_distance)
+      search.considerLeaf(n);
+  }
+  return search.best;
+}
+
+void SignedDistanceField::Impl::gatherLeaves(const Vec3& p, double radius,
+                                             std::vector<int>& leaves) const {
+  leaves.clear();
+  const double r2 = radius * radius;
+  const double p_scale = p.lpNorm<Eigen::Infinity>();
+  int stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const int n = stack[--top];
+    const BvhNode& bn = node(n);
+    if (boxDistanceSquared(bn, p) > r2 || discDistanceSquared(discs[n], p, p_scale) > r2) continue;
+    if (bn.count > 0) {
+      leaves.push_back(n);
+    } else {
+      stack[top++] = bn.first + 1;
+      stack[top++] = bn.first;
+    }
+  }
+}
+
+ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared, int hint) const {
+  ClosestSearch search(*this, p, max_squared);
+  ClosestHit& best = search.best;
+  auto consider = [&](int i) { search.consider(i); };
   if (hint >= 0) consider(packed_index[hint]);
   // Nearest child first; the farther one waits on the stack with its box distance, and is
   // dropped when popped if the bound has shrunk below it meanwhile.
@@ -506,8 +598,13 @@ ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared,
       for (int i = n.first; i < n.first + n.count; ++i) consider(i);
     } else {
       const BvhNodePair& children = pairs[static_cast<std::size_t>(n.first) >> 1];
-      const double dl = boxDistanceSquared(children.node[0], p),
-                   dr = boxDistanceSquared(children.node[1], p);
+      double dl = boxDistanceSquared(children.node[0], p),
+             dr = boxDistanceSquared(children.node[1], p);
+      // The disc only where the box did not prune already.
+      if (dl <= best.squared_distance && children.node[0].count > 0)
+        dl = std::max(dl, discDistanceSquared(discs[n.first], p, search.p_scale));
+      if (dr <= best.squared_distance && children.node[1].count > 0)
+        dr = std::max(dr, discDistanceSquared(discs[n.first + 1], p, search.p_scale));
       const bool left_first = dl <= dr;
       const double dn = left_first ? dl : dr, df = left_first ? dr : dl;
       if (dn <= best.squared_distance) {
@@ -741,6 +838,18 @@ std::vector<std::uint32_t> spatialOrder(std::span<const Vec3> points) {
   return order;
 }
 
+// In curve order the points and outputs are read and written at random places; fetching them
+// a few queries ahead hides that latency, which otherwise costs as much as the search.
+template <class Out>
+void prefetchAhead(std::span<const Vec3> points, const std::vector<Out>& out,
+                   const std::vector<std::uint32_t>& order, std::size_t k, std::size_t end) {
+  constexpr std::size_t kAhead = 16;
+  if (k + kAhead < end) {
+    __builtin_prefetch(&points[order[k + kAhead]]);
+    __builtin_prefetch(&out[order[k + kAhead]], 1);
+  }
+}
+
 // Runs body(order_begin, order_end) over consecutive ranges of [0, n), TBB-parallel, with
 // progress reported between chunks.
 template <class F>
@@ -763,6 +872,7 @@ std::vector<double> SignedDistanceField::signedDistances(std::span<const Vec3> p
   forChunks(points.size(), progress, "distances", [&](std::size_t begin, std::size_t end) {
     int hint = -1;  // the previous query's triangle: only a first bound, never the answer
     for (std::size_t k = begin; k != end; ++k) {
+      prefetchAhead(points, out, order, k, end);
       const Vec3& p = points[order[k]];
       const ClosestHit hit = impl_->closest(p, INFINITY, hint);
       hint = hit.triangle;
@@ -781,6 +891,7 @@ std::vector<DistanceQuery> SignedDistanceField::queries(std::span<const Vec3> po
   forChunks(points.size(), progress, "distances", [&](std::size_t begin, std::size_t end) {
     int hint = -1;
     for (std::size_t k = begin; k != end; ++k) {
+      prefetchAhead(points, out, order, k, end);
       const Vec3& p = points[order[k]];
       const ClosestHit hit = impl_->closest(p, INFINITY, hint);
       hint = hit.triangle;

@@ -3,6 +3,7 @@
 
 #include <array>
 #include <limits>
+#include <span>
 #include <utility>
 #include <vector>
 
@@ -44,6 +45,19 @@ struct alignas(64) TriangleBound {
   double scale;   // max |coordinate| of the vertices: sizes the rounding margin of the bound
 };
 
+// Bounding disc of a node (all its vertices): points x with |n.(x - centre)| <= thickness and
+// in-plane distance to the centre <= radius, so d^2 >= (h - thickness)^2 + (e - radius)^2.
+// A leaf is a nearly flat patch (thickness ~ its width^2 / curvature radius) whose box, once
+// the patch is tilted, reaches far towards points above its neighbours; the disc does not, so
+// the leaves and small subtrees beside the closest one are pruned. Used as max(box, disc).
+struct alignas(64) NodeDisc {
+  Vec3 centre;
+  Vec3 normal;  // unit (mean of the area normals), or zero: then a bounding sphere
+  double radius;
+  double thickness;
+  double scale;  // max |coordinate| of the vertices: sizes the rounding margin
+};
+
 // Far-field data of a node for the hierarchical winding number.
 struct WindingNode {
   Vec3 centre;       // area-weighted centroid, mm
@@ -71,6 +85,7 @@ struct SignedDistanceField::Impl {
   std::vector<BvhNodePair> pairs;
   std::vector<PackedTriangle> packed;
   std::vector<TriangleBound> packed_bound;  // per packed triangle
+  std::vector<NodeDisc> discs;              // per node
   std::vector<int> packed_index;            // position in `packed` per mesh cell (hints)
   std::pair<Vec3, Vec3> bounds;             // exact bounding box of the surface (min, max), mm
   std::vector<WindingNode> winding_nodes;
@@ -83,6 +98,13 @@ struct SignedDistanceField::Impl {
   // first (a good upper bound speeds up pruning), or -1.
   ClosestHit closest(const Vec3& p, double max_squared = std::numeric_limits<double>::infinity(),
                      int hint = -1) const;
+  // The same answer (for a point whose closest triangle lies within max_squared) computed from
+  // a superset of the leaves that can hold it, as gathered by gatherLeaves for a block of
+  // voxels: the tree is descended once per block instead of once per voxel.
+  ClosestHit closestAmong(const Vec3& p, std::span<const int> leaves, double max_squared,
+                          int hint = -1) const;
+  // Every leaf whose box comes within `radius` (mm) of p, in tree order.
+  void gatherLeaves(const Vec3& p, double radius, std::vector<int>& leaves) const;
   double winding(const Vec3& p) const;
   double windingExact(const Vec3& p) const;
   bool insideByWinding(const Vec3& p) const;
