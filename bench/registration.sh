@@ -19,14 +19,15 @@ py=/usr/bin/python3
 reg=$build/bin/arteria-register
 mkdir -p "$work"
 
-# /usr/bin/time -v of a command: prints "seconds MiB" on fd 3.
+# /usr/bin/time -v of a command: prints "wall-seconds MiB user-seconds".
 timed() {
   local log=$1
   shift
   /usr/bin/time -v "$@" >"$log" 2>&1 || { echo "failed: $* (see $log)" >&2; return 1; }
   awk '/Elapsed \(wall clock\)/ {n=split($NF, t, ":"); s = (n == 3) ? t[1]*3600 + t[2]*60 + t[3] : t[1]*60 + t[2]}
        /Maximum resident set size/ {m = $NF / 1024}
-       END {printf "%.2f %.0f\n", s, m}' "$log"
+       /User time \(seconds\)/ {u = $NF}
+       END {printf "%.2f %.0f %.2f\n", s, m, u}' "$log"
 }
 
 elastix_params() {  # $1 metric, $2 file
@@ -57,20 +58,20 @@ elastix_params() {  # $1 metric, $2 file
 EOF
 }
 
-row() {  # name size bias seconds mib metrics-json
-  $py -c "import json,sys; m=json.loads(sys.argv[6]); print(f'| {sys.argv[1]:<14} | {sys.argv[2]:>4}³ | {sys.argv[3]:>4} | {m[\"mean\"]:.3f} | {m[\"p95\"]:.3f} | {m[\"max\"]:.3f} | {m[\"dice\"]:.4f} | {m[\"folded_pct\"]:.3f} | {float(sys.argv[4]):7.2f} | {float(sys.argv[5]):6.0f} |')" "$@"
+row() {  # name size bias seconds mib metrics-json user-seconds
+  $py -c "import json,sys; m=json.loads(sys.argv[6]); print(f'| {sys.argv[1]:<14} | {sys.argv[2]:>4}³ | {sys.argv[3]:>4} | {m[\"mean\"]:.3f} | {m[\"p95\"]:.3f} | {m[\"max\"]:.3f} | {m[\"dice\"]:.4f} | {m[\"folded_pct\"]:.3f} | {float(sys.argv[4]):7.2f} | {float(sys.argv[7]):7.2f} | {float(sys.argv[5]):6.0f} |')" "$@"
 }
 
-echo "| method         | size | bias | EPE mean mm | p95 | max | Dice | % detJ<=0 | wall s | peak MiB |"
-echo "|---|---|---|---|---|---|---|---|---|---|"
+echo "| method         | size | bias | EPE mean mm | p95 | max | Dice | % detJ<=0 | wall s | user s | peak MiB |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|"
 for n in $sizes; do
   for bias in 0 0.3; do
     d=$work/pair_${n}_${bias}
     mkdir -p "$d"
     [ -f "$d/truth.npy" ] || $py "$here/registration_bench.py" make "$n" "$bias" "$d"
     rm -rf "$d/arteria"
-    read -r s m < <(timed "$d/arteria.log" "$reg" --ref "$d/ref.nii.gz" --flo "$d/flo.nii.gz" --out "$d/arteria" --quiet)
-    row arteria "$n" "$bias" "$s" "$m" "$($py "$here/registration_bench.py" eval "$d" "$d/arteria/displacement.nii.gz")"
+    read -r s m u < <(timed "$d/arteria.log" "$reg" --ref "$d/ref.nii.gz" --flo "$d/flo.nii.gz" --out "$d/arteria" --quiet)
+    row arteria "$n" "$bias" "$s" "$m" "$($py "$here/registration_bench.py" eval "$d" "$d/arteria/displacement.nii.gz")" "$u"
     for peer in $peers; do
       out=$d/$peer
       rm -rf "$out" && mkdir -p "$out"
@@ -80,7 +81,7 @@ for n in $sizes; do
           metric=AdvancedMeanSquares
           [ $peer = elastix-mi ] && metric=AdvancedMattesMutualInformation
           elastix_params $metric "$out/params.txt"
-          read -r s m < <(timed "$out/run.log" elastix -f "$d/ref.nii.gz" -m "$d/flo.nii.gz" -p "$out/params.txt" -out "$out" -threads 2) || continue
+          read -r s m u < <(timed "$out/run.log" elastix -f "$d/ref.nii.gz" -m "$d/flo.nii.gz" -p "$out/params.txt" -out "$out" -threads 2) || continue
           transformix -def all -tp "$out/TransformParameters.0.txt" -out "$out" >"$out/transformix.log" 2>&1
           field=$out/deformationField.nii
           ;;
@@ -106,15 +107,15 @@ max_its=50
 grid_spac=6 6 6
 res=1 1 1
 EOF
-          read -r s m < <(timed "$out/run.log" plastimatch register "$out/cmd.txt") || continue
+          read -r s m u < <(timed "$out/run.log" plastimatch register "$out/cmd.txt") || continue
           field=$out/vf.mha
           ;;
         dipy)
-          read -r s m < <(timed "$out/run.log" $py "$here/registration_bench.py" dipy "$d" "$out") || continue
+          read -r s m u < <(timed "$out/run.log" $py "$here/registration_bench.py" dipy "$d" "$out") || continue
           field=$out/field.npy
           ;;
       esac
-      row "$peer" "$n" "$bias" "$s" "$m" "$($py "$here/registration_bench.py" eval "$d" "$field")"
+      row "$peer" "$n" "$bias" "$s" "$m" "$($py "$here/registration_bench.py" eval "$d" "$field")" "$u"
     done
   done
 done

@@ -41,7 +41,9 @@ namespace {
 using namespace arteria::registration_detail;
 NodeMultigrid makeHierarchy(int n) {
   const std::array<int, 3> s{n, n, n};
-  NodeMultigrid mg(s, 4, mirroredLaplacianSquared(s, {1.0, 1.0, 1.0}));
+  static SparseRowMajor regulariser;  // must outlive the hierarchy
+  regulariser = mirroredLaplacianSquared(s, {1.0, 1.0, 1.0});
+  NodeMultigrid mg(s, 4, regulariser);
   for (int l = 0; l < mg.levels(); ++l) {
     auto& op = mg.op(l);
     op.blocks.assign(op.nodeCount() * kStoredOffsets * 16, 0.01f);

@@ -12,7 +12,7 @@ using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 4, 
 // out[row·B + c] = Σ_col M(row, col) in[col·B + c], rows in parallel, each in a fixed order.
 void applyPerComponent(const SparseRowMajor& m, const std::vector<double>& in,
                        std::vector<double>& out, int b) {
-  out.assign(static_cast<std::size_t>(m.rows()) * b, 0.0);
+  out.resize(static_cast<std::size_t>(m.rows()) * b);
   tbb::parallel_for(Eigen::Index{0}, m.rows(), [&](Eigen::Index row) {
     double acc[4] = {0, 0, 0, 0};
     for (SparseRowMajor::InnerIterator it(m, row); it; ++it)
@@ -155,7 +155,8 @@ NodeMultigrid::NodeMultigrid(const std::array<int, 3>& fine_nodes, int unknowns,
   fine.unknowns = unknowns;
   ops_.push_back(fine);
   factor_.push_back({1, 1, 1});
-  regulariser_.push_back(fine_regulariser);
+  fine_regulariser_ = &fine_regulariser;
+  regulariser_.emplace_back();  // level 0 is *fine_regulariser_, not copied
   SparseRowMajor identity(fine.nodeCount(), fine.nodeCount());
   identity.setIdentity();
   mass_.push_back(identity);
@@ -189,8 +190,10 @@ NodeMultigrid::NodeMultigrid(const std::array<int, 3>& fine_nodes, int unknowns,
     SparseRowMajor p(ops_.back().nodeCount(), coarse.nodeCount());
     p.setFromTriplets(trip.begin(), trip.end());
     SparseRowMajor r = p.transpose();
-    SparseRowMajor g = r * SparseRowMajor(regulariser_.back() * p);
-    SparseRowMajor m = r * SparseRowMajor(mass_.back() * p);
+    // (Pᵀ G) P rather than Pᵀ (G P): the intermediate then has coarse rows, 1/8 of them.
+    const SparseRowMajor& g_fine = ops_.size() == 1 ? fine_regulariser : regulariser_.back();
+    SparseRowMajor g = SparseRowMajor(r * g_fine) * p;
+    SparseRowMajor m = SparseRowMajor(r * mass_.back()) * p;
     // Nodes of one Gauss-Seidel colour (period 3 per axis) must not couple.
     if (stencilRadius(g, nc) > 2 || stencilRadius(m, nc) > 2)
       throw Error("registration: coarse regulariser wider than the colouring allows");
@@ -215,7 +218,8 @@ void NodeMultigrid::setRegularisation(double lambda, double epsilon,
       auto it = std::find(distinct.begin(), distinct.end(), weight[c]);
       if (it == distinct.end()) {
         distinct.push_back(weight[c]);
-        op.scalar.push_back(SparseRowMajor(lambda * weight[c] * regulariser_[l] + epsilon * mass_[l]));
+        const SparseRowMajor& g = l == 0 ? *fine_regulariser_ : regulariser_[l];
+        op.scalar.push_back(SparseRowMajor(lambda * weight[c] * g + epsilon * mass_[l]));
         it = distinct.end() - 1;
       }
       op.scalar_of_component[c] = static_cast<int>(it - distinct.begin());

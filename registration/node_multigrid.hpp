@@ -72,8 +72,10 @@ class NodeMultigrid {
  public:
   static constexpr int kCoarsestUnknowns = 160;
 
-  // `fine_regulariser` is G on the fine grid (scalar, node stencil radius ≤ 2 per axis);
-  // coarse G and M are Galerkin products Pᵀ G P, Pᵀ M P with the trilinear prolongation P.
+  // `fine_regulariser` is G on the fine grid (scalar, node stencil radius ≤ 2 per axis),
+  // referenced, not copied (it is the largest matrix here: 82 MiB at 65³ nodes), so it must
+  // outlive the hierarchy; coarse G and M are Galerkin products Pᵀ G P, Pᵀ M P with the
+  // trilinear prolongation P.
   NodeMultigrid(const std::array<int, 3>& fine_nodes, int unknowns,
                 const SparseRowMajor& fine_regulariser, int max_levels = 64);
 
@@ -84,7 +86,7 @@ class NodeMultigrid {
   NodeOperator& op(int level) { return ops_[level]; }
   const NodeOperator& op(int level) const { return ops_[level]; }
 
-  // Sets λ w_c G + ε M on every level (call once per λ).
+  // Sets λ w_c G + ε M on every level.
   void setRegularisation(double lambda, double epsilon, const std::array<double, 4>& weight);
   // After the data blocks of every level are filled: inverts the node diagonal blocks
   // (block Jacobi / Gauss-Seidel) and factorises the coarsest level.
@@ -104,7 +106,8 @@ class NodeMultigrid {
 
   std::vector<NodeOperator> ops_;
   std::vector<std::array<int, 3>> factor_;
-  std::vector<SparseRowMajor> regulariser_, mass_;  // G, M per level
+  const SparseRowMajor* fine_regulariser_ = nullptr;
+  std::vector<SparseRowMajor> regulariser_, mass_;  // G (from level 1), M per level
   std::vector<SparseRowMajor> prolong_, restrict_;  // P (fine × coarse) and Pᵀ per gap
   std::vector<std::vector<double>> diag_inverse_;   // per level, nodeCount × B×B
   Eigen::LLT<Eigen::MatrixXd> coarsest_;

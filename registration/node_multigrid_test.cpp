@@ -75,10 +75,11 @@ void assembleData(NodeOperator& op, const std::vector<Sample>& samples,
 }
 
 struct Problem {
+  SparseRowMajor regulariser;
   NodeMultigrid mg;
   Problem(const std::array<int, 3>& nodes, int B, double lambda, int max_levels, unsigned seed,
           double data_scale = 1.0)
-      : mg(nodes, B, biharmonic(nodes), max_levels) {
+      : regulariser(biharmonic(nodes)), mg(nodes, B, regulariser, max_levels) {
     std::mt19937 rng(seed);
     const auto samples = randomSamples(nodes, 6, data_scale, rng);
     for (int l = 0; l < mg.levels(); ++l) assembleData(mg.op(l), samples, mg.spacingFactor(l));
@@ -112,7 +113,8 @@ TEST(NodeOperator, ApplyMatchesAssembledSymmetricMatrix) {
 }
 
 TEST(NodeMultigrid, HierarchyHalvesTheGridAndNests) {
-  NodeMultigrid mg({33, 17, 2}, 4, biharmonic({33, 17, 2}));
+  const SparseRowMajor g = biharmonic({33, 17, 2});
+  NodeMultigrid mg({33, 17, 2}, 4, g);
   ASSERT_GE(mg.levels(), 3);
   EXPECT_EQ(mg.nodes(1), (std::array<int, 3>{17, 9, 2}));
   EXPECT_EQ(mg.spacingFactor(1), (std::array<int, 3>{2, 2, 1}));
