@@ -39,11 +39,17 @@ bool carried(const Carry& c, const Vec3& p, double clear) {
   return c.valid && (p - c.point).norm() < std::max(c.clear, clear);
 }
 
+// Leaf lists of fillBlock, kept between blocks to save allocations.
+struct Scratch {
+  std::vector<int> leaves;
+  std::array<std::vector<SignedDistanceField::Impl::NearLeaf>, 8> sub_leaves;
+};
+
 // Fills one block; voxel queries are hinted with the previous voxel's closest triangle (a
 // tight bound, so little of the tree is visited; the hint does not change the answer).
 BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g, const Mat3& m,
                       double band, const std::array<int, 3>& lo, const std::array<int, 3>& hi,
-                      Carry& carry, std::vector<int>& leaves, ImageF& out) {
+                      Carry& carry, Scratch& scratch, ImageF& out) {
   BlockCounts counts;
   const bool narrow = std::isfinite(band);
   const bool winding = f.rule == SignRule::WindingNumber;
@@ -95,11 +101,37 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
   const double reach =
       bounded ? std::min(band, centre_clear + half_diagonal) : centre_clear + half_diagonal;
   constexpr std::size_t kMaxGathered = 96;
-  leaves.clear();
+  std::vector<int>& leaves = scratch.leaves;
   f.gatherLeaves(centre, (reach + half_diagonal) * (1 + 1e-9), leaves);
   const bool gathered = leaves.size() <= kMaxGathered;
-  auto closest = [&](const Vec3& p, double max_squared, int h) {
-    return gathered ? f.closestAmong(p, leaves, max_squared, h) : f.closest(p, max_squared, h);
+  // Each 2^3 sub-block searches only the gathered leaves within its own reach (the same
+  // argument one level down: its voxels are within half_diagonal - sub_half_diagonal... of
+  // the block centre's bound), about a third of the block's near the band's edge.
+  auto& sub_leaves = scratch.sub_leaves;
+  std::array<bool, 8> sub_ready{};
+  std::array<double, 8> sub_slack{};
+  auto closest = [&](int i, int j, int k, const Vec3& p, double max_squared, int h) {
+    if (!gathered) return f.closest(p, max_squared, h);
+    const int si = (i - lo[0]) >> 1, sj = (j - lo[1]) >> 1, sk = (k - lo[2]) >> 1;
+    const int s = (sk * 2 + sj) * 2 + si;
+    if (!sub_ready[s]) {
+      const std::array<int, 3> slo{lo[0] + 2 * si, lo[1] + 2 * sj, lo[2] + 2 * sk};
+      const std::array<int, 3> shi{std::min(hi[0], slo[0] + 2), std::min(hi[1], slo[1] + 2),
+                                   std::min(hi[2], slo[2] + 2)};
+      const Vec3 sub_centre =
+          g.origin + m * Vec3(0.5 * (slo[0] + shi[0] - 1), 0.5 * (slo[1] + shi[1] - 1),
+                              0.5 * (slo[2] + shi[2] - 1));
+      const double sub_half =
+          0.5 * (m * Vec3(shi[0] - slo[0] - 1, shi[1] - slo[1] - 1, shi[2] - slo[2] - 1)).norm();
+      // Every voxel of the sub-block is within centre_clear + |sub_centre - centre| + sub_half
+      // of the surface.
+      const double upper = centre_clear + (sub_centre - centre).norm() + sub_half;
+      const double sub_reach = bounded ? std::min(band, upper) : upper;
+      f.filterLeaves(sub_centre, (sub_reach + sub_half) * (1 + 1e-9), leaves, sub_leaves[s]);
+      sub_slack[s] = sub_half * (1 + 1e-9) + 1e-9;
+      sub_ready[s] = true;
+    }
+    return f.closestAmongNear(p, sub_leaves[s], sub_slack[s], max_squared, h);
   };
   const bool block_sign = winding && centre_clear > half_diagonal;
   const bool block_negative = block_sign && centreNegative();
@@ -117,7 +149,7 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
         if (f.rule == SignRule::Pseudonormal) {
           // In a block clear of the surface, voxels beyond the band take the centre's sign
           // (as in far blocks), so a bounded query suffices.
-          const ClosestHit hit = closest(p, bounded ? band * band : INFINITY, hint);
+          const ClosestHit hit = closest(i, j, k, p, bounded ? band * band : INFINITY, hint);
           if (hit.triangle >= 0) {
             hint = hit.triangle;
             d = std::sqrt(hit.squared_distance);
@@ -128,7 +160,7 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
             negative = centre_sign == 1;
           }
         } else {
-          const ClosestHit hit = closest(p, bounded ? band * band : INFINITY, hint);
+          const ClosestHit hit = closest(i, j, k, p, bounded ? band * band : INFINITY, hint);
           if (hit.triangle >= 0) hint = hit.triangle;
           d = hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : INFINITY;
           const double clear = std::min(d, band);
@@ -173,19 +205,24 @@ ImageF signedDistanceVolume(const SignedDistanceField& field, const ImageGeometr
   std::array<int, 3> blocks;
   for (int a = 0; a < 3; ++a) blocks[a] = (grid.size[a] + kBlock - 1) / kBlock;
   std::vector<BlockCounts> counts(static_cast<std::size_t>(blocks[0]) * blocks[1] * blocks[2]);
-  for (int kb = 0; kb < blocks[2]; ++kb) {
-    reportProgress(progress, static_cast<double>(kb) / blocks[2], "distance volume");
-    // One task per row of blocks, filled in order (the carry makes the row sequential).
-    tbb::parallel_for(0, blocks[1], [&](int jb) {
+  // One task per row of blocks, filled in order (the carry makes the row sequential). Rows of
+  // several slabs share one parallel loop: a loop's end waits for its slowest row, and on a
+  // shared machine a preempted thread makes every wait long.
+  constexpr int kSlabsPerLoop = 8;
+  for (int kb0 = 0; kb0 < blocks[2]; kb0 += kSlabsPerLoop) {
+    reportProgress(progress, static_cast<double>(kb0) / blocks[2], "distance volume");
+    const int slabs = std::min(kSlabsPerLoop, blocks[2] - kb0);
+    tbb::parallel_for(0, slabs * blocks[1], [&](int row) {
+      const int kb = kb0 + row / blocks[1], jb = row % blocks[1];
       Carry carry;
-      std::vector<int> leaves;  // scratch of fillBlock
+      Scratch scratch;
       for (int ib = 0; ib < blocks[0]; ++ib) {
         const std::array<int, 3> lo{ib * kBlock, jb * kBlock, kb * kBlock};
         const std::array<int, 3> hi{std::min(grid.size[0], lo[0] + kBlock),
                                     std::min(grid.size[1], lo[1] + kBlock),
                                     std::min(grid.size[2], lo[2] + kBlock)};
         counts[(static_cast<std::size_t>(kb) * blocks[1] + jb) * blocks[0] + ib] =
-            fillBlock(field.impl(), grid, m, options.band_mm, lo, hi, carry, leaves, out);
+            fillBlock(field.impl(), grid, m, options.band_mm, lo, hi, carry, scratch, out);
       }
     });
   }

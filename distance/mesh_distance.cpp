@@ -577,6 +577,41 @@ void SignedDistanceField::Impl::gatherLeaves(const Vec3& p, double radius,
   }
 }
 
+void SignedDistanceField::Impl::filterLeaves(const Vec3& p, double radius,
+                                             std::span<const int> from,
+                                             std::vector<NearLeaf>& near) const {
+  near.clear();
+  const double r2 = radius * radius;
+  const double p_scale = p.lpNorm<Eigen::Infinity>();
+  for (const int n : from) {
+    const double box = boxDistanceSquared(node(n), p);
+    if (box > r2) continue;
+    const double d2 = std::max(box, discDistanceSquared(discs[n], p, p_scale));
+    if (d2 <= r2) near.push_back({std::sqrt(d2), n});
+  }
+  std::sort(near.begin(), near.end(), [](const NearLeaf& x, const NearLeaf& y) {
+    return x.bound != y.bound ? x.bound < y.bound : x.node < y.node;
+  });
+}
+
+ClosestHit SignedDistanceField::Impl::closestAmongNear(const Vec3& p,
+                                                       std::span<const NearLeaf> near, double slack,
+                                                       double max_squared, int hint) const {
+  ClosestSearch search(*this, p, max_squared);
+  if (hint >= 0) search.consider(packed_index[hint]);
+  for (const NearLeaf& leaf : near) {
+    // The bound is a distance to a convex set, so 1-Lipschitz: from p it is at least
+    // bound - slack; the relative margin covers the rounding of both.
+    const double lower = leaf.bound - slack;
+    if (lower > 0 && lower * lower > search.best.squared_distance * (1 + 1e-9)) break;
+    const BvhNode& n = node(leaf.node);
+    if (boxDistanceSquared(n, p) <= search.best.squared_distance &&
+        discDistanceSquared(discs[leaf.node], p, search.p_scale) <= search.best.squared_distance)
+      search.considerLeaf(n);
+  }
+  return search.best;
+}
+
 ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared, int hint) const {
   ClosestSearch search(*this, p, max_squared);
   ClosestHit& best = search.best;
@@ -854,7 +889,9 @@ void prefetchAhead(std::span<const Vec3> points, const std::vector<Out>& out,
 // progress reported between chunks.
 template <class F>
 void forChunks(std::size_t n, const ProgressCallback& progress, std::string_view stage, F&& body) {
-  constexpr std::size_t kChunk = 1 << 16;  // progress granularity; results do not depend on it
+  // Progress granularity; results do not depend on it. Large, because each chunk ends by
+  // waiting for its slowest thread.
+  constexpr std::size_t kChunk = 1 << 18;
   for (std::size_t begin = 0; begin < n; begin += kChunk) {
     reportProgress(progress, static_cast<double>(begin) / std::max<std::size_t>(n, 1), stage);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(begin, std::min(n, begin + kChunk), 256),

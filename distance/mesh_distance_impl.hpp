@@ -98,13 +98,24 @@ struct SignedDistanceField::Impl {
   // first (a good upper bound speeds up pruning), or -1.
   ClosestHit closest(const Vec3& p, double max_squared = std::numeric_limits<double>::infinity(),
                      int hint = -1) const;
-  // The same answer (for a point whose closest triangle lies within max_squared) computed from
-  // a superset of the leaves that can hold it, as gathered by gatherLeaves for a block of
-  // voxels: the tree is descended once per block instead of once per voxel.
+  // The same answer as closest(p, max_squared) computed from a superset of the leaves that can
+  // hold it (gathered by gatherLeaves / filterLeaves for a block of voxels): the tree is
+  // descended once per block instead of once per voxel. With `near` (a leaf list sorted by
+  // lower bound from a point within `slack` of p) the search stops at the first leaf whose
+  // bound minus `slack` exceeds the best distance found.
   ClosestHit closestAmong(const Vec3& p, std::span<const int> leaves, double max_squared,
                           int hint = -1) const;
+  struct NearLeaf {
+    double bound;  // lower bound on the distance (mm) from the filtering point
+    int node;
+  };
+  ClosestHit closestAmongNear(const Vec3& p, std::span<const NearLeaf> near, double slack,
+                              double max_squared, int hint = -1) const;
   // Every leaf whose box comes within `radius` (mm) of p, in tree order.
   void gatherLeaves(const Vec3& p, double radius, std::vector<int>& leaves) const;
+  // The leaves of `from` within `radius` of p, nearest first (a sub-block's share of a block's).
+  void filterLeaves(const Vec3& p, double radius, std::span<const int> from,
+                    std::vector<NearLeaf>& near) const;
   double winding(const Vec3& p) const;
   double windingExact(const Vec3& p) const;
   bool insideByWinding(const Vec3& p) const;
