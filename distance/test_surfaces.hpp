@@ -1,68 +1,27 @@
 // Analytic test surfaces (LPS mm) for the distance tests and benchmarks: triangulated
-// spheres, tubes (open or capped) and tori, outward-oriented (counter-clockwise seen from
-// outside), with the deviation of the triangulation from the smooth shape known.
+// spheres and tubes (open or capped; both from core/shapes) and tori, outward-oriented
+// (counter-clockwise seen from outside), with the deviation of the triangulation from the
+// smooth shape known.
 #pragma once
 
 #include <cmath>
 #include <numbers>
 
 #include "core/mesh.hpp"
+#include "core/shapes.hpp"
 
 namespace arteria::test_surfaces {
 
 // Latitude-longitude sphere: `rings` latitude bands, `segments` around; poles are single
-// vertices. Closed, outward.
+// vertices. Closed, outward. core's makeSphere, in the argument order of these tests.
 inline TriangleMesh sphere(double radius, int rings, int segments, const Vec3& centre = Vec3::Zero()) {
-  TriangleMesh m;
-  const double pi = std::numbers::pi;
-  m.points.push_back(centre + Vec3(0, 0, radius));
-  for (int r = 1; r < rings; ++r) {
-    const double theta = pi * r / rings;
-    for (int s = 0; s < segments; ++s) {
-      const double phi = 2 * pi * s / segments;
-      m.points.push_back(centre + radius * Vec3(std::sin(theta) * std::cos(phi),
-                                                std::sin(theta) * std::sin(phi), std::cos(theta)));
-    }
-  }
-  m.points.push_back(centre + Vec3(0, 0, -radius));
-  const int south = static_cast<int>(m.points.size()) - 1;
-  auto at = [&](int r, int s) { return 1 + (r - 1) * segments + (s % segments); };
-  for (int s = 0; s < segments; ++s) m.cells.push_back({0, at(1, s), at(1, s + 1)});
-  for (int r = 1; r + 1 < rings; ++r)
-    for (int s = 0; s < segments; ++s) {
-      m.cells.push_back({at(r, s), at(r + 1, s), at(r + 1, s + 1)});
-      m.cells.push_back({at(r, s), at(r + 1, s + 1), at(r, s + 1)});
-    }
-  for (int s = 0; s < segments; ++s) m.cells.push_back({south, at(rings - 1, s + 1), at(rings - 1, s)});
-  return m;
+  return makeSphere(centre, radius, rings, segments);
 }
 
 // Tube around the z axis from z = 0 to z = length, `segments` around, `rows` along. Open
-// (no caps) unless `capped`; normals point away from the axis.
+// (no caps) unless `capped`; normals point away from the axis. core's makeTube.
 inline TriangleMesh tube(double radius, double length, int segments, int rows, bool capped = false) {
-  TriangleMesh m;
-  const double pi = std::numbers::pi;
-  for (int r = 0; r <= rows; ++r)
-    for (int s = 0; s < segments; ++s) {
-      const double phi = 2 * pi * s / segments;
-      m.points.push_back(Vec3(radius * std::cos(phi), radius * std::sin(phi), length * r / rows));
-    }
-  auto at = [&](int r, int s) { return r * segments + (s % segments); };
-  for (int r = 0; r < rows; ++r)
-    for (int s = 0; s < segments; ++s) {
-      m.cells.push_back({at(r, s), at(r, s + 1), at(r + 1, s + 1)});
-      m.cells.push_back({at(r, s), at(r + 1, s + 1), at(r + 1, s)});
-    }
-  if (capped) {
-    const int bottom = static_cast<int>(m.points.size());
-    m.points.push_back(Vec3(0, 0, 0));
-    m.points.push_back(Vec3(0, 0, length));
-    for (int s = 0; s < segments; ++s) {
-      m.cells.push_back({bottom, at(0, s + 1), at(0, s)});
-      m.cells.push_back({bottom + 1, at(rows, s), at(rows, s + 1)});
-    }
-  }
-  return m;
+  return makeTube(Vec3::Zero(), Vec3(0, 0, length), radius, segments, rows, capped);
 }
 
 // Torus around the z axis: major radius R, minor radius r. Closed, outward.
