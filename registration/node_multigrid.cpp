@@ -266,15 +266,13 @@ void NodeMultigrid::sweep(int level, const std::vector<double>& b, std::vector<d
   const NodeOperator& op = ops_[level];
   const int nb = op.unknowns, bb = nb * nb;
   const auto& s = op.nodes;
-  // Planes across the outermost axis with more than one node, in three colours: planes
-  // of one colour are 3 apart, beyond the stencil radius (2), so they update in parallel;
-  // within a plane, nodes update one after another in memory order (reversed for the
-  // backward sweep, which makes it the adjoint of the forward one). Node-by-node colours
-  // would give the same independence, but reading the neighbours' blocks out of order
-  // made such a sweep several times slower than a product with A.
-  const int axis = s[2] > 1 ? 2 : s[1] > 1 ? 1 : 0;
-  const std::size_t plane_size = axis == 2 ? std::size_t(s[0]) * s[1] : axis == 1 ? s[0] : 1;
-  const int planes = s[axis];
+  // Planes (z) one after another; within a plane, rows (y) in three colours: rows of one
+  // colour are 3 apart, beyond the stencil radius (2), so they update in parallel, each
+  // row in memory order. The backward sweep reverses every order, which makes it the
+  // adjoint of the forward one. Plane by plane keeps the previous plane's blocks (which
+  // hold this plane's backward couplings) in cache.
+  const std::size_t row = s[0], plane = std::size_t(s[0]) * s[1];
+  const int period = s[1] > 1 ? 3 : 1;
   const double* inv = diag_inverse_[level].data();
   auto update = [&](std::size_t n) {
     double ax[4], res[4];
@@ -286,16 +284,19 @@ void NodeMultigrid::sweep(int level, const std::vector<double>& b, std::vector<d
       x[n * nb + r] += d;
     }
   };
-  for (int step = 0; step < 3; ++step) {
-    const int colour = forward ? step : 2 - step;
-    const int count = (planes - colour + 2) / 3;
-    tbb::parallel_for(0, count, [&](int p) {
-      const std::size_t first = (colour + 3 * std::size_t(p)) * plane_size;
-      if (forward)
-        for (std::size_t n = first; n < first + plane_size; ++n) update(n);
-      else
-        for (std::size_t n = first + plane_size; n-- > first;) update(n);
-    });
+  for (int step_k = 0; step_k < s[2]; ++step_k) {
+    const int k = forward ? step_k : s[2] - 1 - step_k;
+    for (int step = 0; step < period; ++step) {
+      const int colour = forward ? step : period - 1 - step;
+      const int rows = (s[1] - colour + period - 1) / period;
+      tbb::parallel_for(0, rows, [&](int r) {
+        const std::size_t first = k * plane + (colour + std::size_t(r) * period) * row;
+        if (forward)
+          for (std::size_t n = first; n < first + row; ++n) update(n);
+        else
+          for (std::size_t n = first + row; n-- > first;) update(n);
+      });
+    }
   }
 }
 

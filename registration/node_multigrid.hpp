@@ -93,9 +93,9 @@ class NodeMultigrid {
   void finalise();
 
   // z = W-cycle(r) ≈ A⁻¹ r (node_multigrid.cpp says why W): `sweeps` block Gauss-Seidel
-  // sweeps (three colours of node planes, sequential within a plane) before and, in the
-  // reverse order, after the coarse correction, so the preconditioner is symmetric;
-  // deterministic at any thread count.
+  // sweeps (planes in order, rows of a plane in three colours, each row sequential)
+  // before and, in the reverse order, after the coarse correction, so the preconditioner
+  // is symmetric; deterministic at any thread count.
   void vcycle(const std::vector<double>& r, std::vector<double>& z, int sweeps = 1) const;
   // z = (node diagonal blocks of A)⁻¹ r on the fine level.
   void blockJacobi(const std::vector<double>& r, std::vector<double>& z) const;
