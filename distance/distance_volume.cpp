@@ -102,7 +102,11 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
       bounded ? std::min(band, centre_clear + half_diagonal) : centre_clear + half_diagonal;
   constexpr std::size_t kMaxGathered = 96;
   std::vector<int>& leaves = scratch.leaves;
-  f.gatherLeaves(centre, (reach + half_diagonal) * (1 + 1e-9), leaves);
+  // Margins: relative for the distances, absolute (1e-12 of the coordinates) for the rounding
+  // of voxel and centre positions; both far above either.
+  const double position_margin =
+      1e-12 * (centre.lpNorm<Eigen::Infinity>() + g.origin.lpNorm<Eigen::Infinity>());
+  f.gatherLeaves(centre, (reach + half_diagonal) * (1 + 1e-9) + position_margin, leaves);
   const bool gathered = leaves.size() <= kMaxGathered;
   // Each 2^3 sub-block searches only the gathered leaves within its own reach (the same
   // argument one level down: its voxels are within half_diagonal - sub_half_diagonal... of
@@ -127,8 +131,9 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
       // of the surface.
       const double upper = centre_clear + (sub_centre - centre).norm() + sub_half;
       const double sub_reach = bounded ? std::min(band, upper) : upper;
-      f.filterLeaves(sub_centre, (sub_reach + sub_half) * (1 + 1e-9), leaves, sub_leaves[s]);
-      sub_slack[s] = sub_half * (1 + 1e-9) + 1e-9;
+      f.filterLeaves(sub_centre, (sub_reach + sub_half) * (1 + 1e-9) + position_margin, leaves,
+                     sub_leaves[s]);
+      sub_slack[s] = sub_half * (1 + 1e-9) + position_margin;
       sub_ready[s] = true;
     }
     return f.closestAmongNear(p, sub_leaves[s], sub_slack[s], max_squared, h);

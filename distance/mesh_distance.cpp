@@ -838,15 +838,16 @@ std::uint32_t spreadBits(std::uint32_t v) {
 // their bounding box, ties in input order. Queries taken in this order are near their
 // predecessors: the tree's paths stay in cache and each closest triangle is a tight first bound
 // for the next query. Only the speed depends on the order, never the results.
-std::vector<std::uint32_t> spatialOrder(std::span<const Vec3> points) {
+std::vector<std::size_t> spatialOrder(std::span<const Vec3> points) {
   const std::size_t n = points.size();
-  std::vector<std::uint32_t> order(n);
-  std::iota(order.begin(), order.end(), 0u);
-  if (n < 4096 || n > std::numeric_limits<std::uint32_t>::max()) return order;
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  if (n < 4096) return order;
   Vec3 lo = points[0], hi = points[0];
   for (const Vec3& p : points) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
   const Vec3 scale = (1023.0 / (hi - lo).cwiseMax(1e-300).array()).matrix();
-  std::vector<std::uint32_t> key(n), next_key(n), next_order(n);
+  std::vector<std::uint32_t> key(n), next_key(n);
+  std::vector<std::size_t> next_order(n);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
                     [&](const tbb::blocked_range<std::size_t>& r) {
                       for (std::size_t i = r.begin(); i != r.end(); ++i) {
@@ -877,7 +878,7 @@ std::vector<std::uint32_t> spatialOrder(std::span<const Vec3> points) {
 // a few queries ahead hides that latency, which otherwise costs as much as the search.
 template <class Out>
 void prefetchAhead(std::span<const Vec3> points, const std::vector<Out>& out,
-                   const std::vector<std::uint32_t>& order, std::size_t k, std::size_t end) {
+                   const std::vector<std::size_t>& order, std::size_t k, std::size_t end) {
   constexpr std::size_t kAhead = 16;
   if (k + kAhead < end) {
     __builtin_prefetch(&points[order[k + kAhead]]);
@@ -905,7 +906,7 @@ std::vector<double> SignedDistanceField::signedDistances(std::span<const Vec3> p
                                                          const ProgressCallback& progress) const {
   requireFinite(points);
   std::vector<double> out(points.size());
-  const std::vector<std::uint32_t> order = spatialOrder(points);
+  const std::vector<std::size_t> order = spatialOrder(points);
   forChunks(points.size(), progress, "distances", [&](std::size_t begin, std::size_t end) {
     int hint = -1;  // the previous query's triangle: only a first bound, never the answer
     for (std::size_t k = begin; k != end; ++k) {
@@ -924,7 +925,7 @@ std::vector<DistanceQuery> SignedDistanceField::queries(std::span<const Vec3> po
                                                         const ProgressCallback& progress) const {
   requireFinite(points);
   std::vector<DistanceQuery> out(points.size());
-  const std::vector<std::uint32_t> order = spatialOrder(points);
+  const std::vector<std::size_t> order = spatialOrder(points);
   forChunks(points.size(), progress, "distances", [&](std::size_t begin, std::size_t end) {
     int hint = -1;
     for (std::size_t k = begin; k != end; ++k) {
