@@ -217,7 +217,8 @@ int main(int argc, char** argv) {
                           {"max_iterations", grow.max_iterations},
                           {"registration_passes", grow.registration_passes},
                           {"template_smoothing_mm", grow.template_smoothing_mm},
-                          {"band_mm", grow.band_mm},
+                          {"band_inner_mm", grow.band_inner_mm},
+                          {"band_outer_mm", grow.band_outer_mm},
                           {"registration", registrationJson(grow.registration)}};
     run.config["frame_ref"] = options.reference_frame;
     run.config["frame_registration"] = registrationJson(options.frame_registration);

@@ -17,13 +17,15 @@
 #include <queue>
 #include <unordered_map>
 
+#include "core/cgal_surface_mesh.hpp"
 #include "core/error.hpp"
 
 namespace arteria {
 namespace {
 
-using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
-using SurfaceMesh = CGAL::Surface_mesh<Kernel::Point_3>;
+using cgal::Kernel;
+using cgal::SurfaceMesh;
+using cgal::toCgal;
 namespace PMP = CGAL::Polygon_mesh_processing;
 
 std::string at(const Vec3& p) { return fmt::format("({:.3f}, {:.3f}, {:.3f}) mm", p.x(), p.y(), p.z()); }
@@ -78,34 +80,6 @@ double meanEdgeLength(const TriangleMesh& m) {
   for (const auto& c : m.cells)
     for (int k = 0; k < 3; ++k) sum += (m.points[c[k]] - m.points[c[(k + 1) % 3]]).norm();
   return m.cells.empty() ? 0.0 : sum / (3.0 * static_cast<double>(m.cells.size()));
-}
-
-SurfaceMesh toCgal(const TriangleMesh& m) {
-  SurfaceMesh sm;
-  for (const auto& p : m.points) sm.add_vertex(Kernel::Point_3(p.x(), p.y(), p.z()));
-  for (const auto& c : m.cells) {
-    using V = SurfaceMesh::Vertex_index;
-    if (sm.add_face(V(c[0]), V(c[1]), V(c[2])) == SurfaceMesh::null_face())
-      throw std::logic_error("toCgal: surface is not an oriented manifold");
-  }
-  return sm;
-}
-
-TriangleMesh fromCgal(SurfaceMesh& sm) {
-  sm.collect_garbage();
-  TriangleMesh m;
-  m.points.reserve(sm.number_of_vertices());
-  for (auto v : sm.vertices()) {
-    const auto& p = sm.point(v);
-    m.points.emplace_back(p.x(), p.y(), p.z());
-  }
-  for (auto f : sm.faces()) {
-    std::array<int, 3> c{};
-    int k = 0;
-    for (auto v : vertices_around_face(sm.halfedge(f), sm)) c[k++] = static_cast<int>(v.idx());
-    m.cells.push_back(c);
-  }
-  return m;
 }
 
 // Dijkstra over mesh edges from `sources` (mm).
@@ -765,21 +739,8 @@ PreparedSurface prepareVesselSurface(const TriangleMesh& input,
   for (int v : out_loop) m.points[v] -= out.outlet.signedDistance(m.points[v]) * out.outlet.normal;
 
   if (options.remesh_iterations > 0) {
-    SurfaceMesh sm = toCgal(m);
-    std::vector<SurfaceMesh::Edge_index> border;
-    PMP::border_halfedges(faces(sm), sm, boost::make_function_output_iterator([&](auto h) {
-                            border.push_back(sm.edge(h));
-                          }));
-    // Border edges are constrained: split and collapsed along the ends, never smoothed
-    // inward, so the ends keep their shape and plane.
-    auto constrained = sm.add_property_map<SurfaceMesh::Edge_index, bool>("e:constrained", false).first;
-    for (auto e : border) constrained[e] = true;
-    PMP::split_long_edges(border, options.edge_length_mm, sm,
-                          PMP::parameters::edge_is_constrained_map(constrained));
-    PMP::isotropic_remeshing(faces(sm), options.edge_length_mm, sm,
-                             PMP::parameters::number_of_iterations(options.remesh_iterations)
-                                 .edge_is_constrained_map(constrained));
-    m = fromCgal(sm);
+    // Border edges are constrained, so the ends keep their shape and plane.
+    m = cgal::remeshKeepingBorder(m, options.edge_length_mm, options.remesh_iterations);
     // Remeshing keeps border vertices on the border polylines; put them back exactly on
     // the planes so the caps are flat.
     for (const auto& loop : boundaryLoops(m)) {
