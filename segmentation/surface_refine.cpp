@@ -96,65 +96,89 @@ struct VertexFit {
 
 constexpr double kStep = 0.05;  // offset search step (mm); band widths are multiples of it
 
-// Offset of the lumen edge for one vertex's samples (variable projection: for each trial
-// offset and dark-band width the levels L, W, B are a linear least-squares problem).
-// The dark band beyond the lumen edge is the wall plus whatever dark tissue lies on it (the
-// phantom's collar and strap; fat, a stent): its width is searched too, from half the wall
-// to the wall plus `extra_dark_mm`, so that the band's far edge does not pull the lumen edge.
+// What a vertex's fits need of its samples, built once per pass and shared by both fits
+// (free and fixed wall level). With a the edge response at edge position m (a = G(d − m·step))
+// the normal equations need per m only Σa, Σa², Σy·a, and per pair of edges (lumen edge k,
+// band width w) Σa_k·a_{k+w}: everything else is a sum of those.
+struct Profile {
+  int n = 0;  // offsets k·step for k in [−n, n]; n = 0: too few samples
+  int w_lo = 0, w_hi = 0, w_step = 5;  // band widths w·step, every 0.25 mm
+  int m_lo = 0;
+  double count = 0, sy = 0, yy = 0;
+  std::vector<double> sa, saa, sya;  // per edge position m − m_lo
+  std::vector<double> sac;           // per (k, w), k-major
+};
+
+Profile makeProfile(const std::vector<Sample>& s, const BoxEdge& response, const SurfaceRefineOptions& o,
+                    double range_mm) {
+  Profile p;
+  if (s.size() < 8) return p;
+  p.n = static_cast<int>(std::ceil(range_mm / kStep));
+  p.w_lo = static_cast<int>(std::lround(o.wall_mm / kStep));
+  p.w_hi = static_cast<int>(std::lround((o.wall_mm + o.extra_dark_mm) / kStep));
+  p.m_lo = -p.n;
+  const int m_hi = p.n + p.w_hi;
+  const std::size_t ns = s.size(), nm = static_cast<std::size_t>(m_hi - p.m_lo + 1);
+  std::vector<double> edge(nm * ns);
+  for (int m = p.m_lo; m <= m_hi; ++m)
+    for (std::size_t i = 0; i < ns; ++i)
+      edge[(m - p.m_lo) * ns + i] = response(s[i].d - m * kStep);
+  p.count = static_cast<double>(ns);
+  for (const Sample& x : s) p.sy += x.value, p.yy += x.value * x.value;
+  p.sa.assign(nm, 0.0), p.saa.assign(nm, 0.0), p.sya.assign(nm, 0.0);
+  for (std::size_t m = 0; m < nm; ++m)
+    for (std::size_t i = 0; i < ns; ++i) {
+      const double e = edge[m * ns + i];
+      p.sa[m] += e, p.saa[m] += e * e, p.sya[m] += e * s[i].value;
+    }
+  for (int k = -p.n; k <= p.n; ++k) {
+    const std::size_t ka = static_cast<std::size_t>(k - p.m_lo);
+    const double* a = &edge[ka * ns];
+    for (int w = p.w_lo; w <= p.w_hi; w += p.w_step) {
+      const double* c = &edge[(ka + static_cast<std::size_t>(w)) * ns];
+      double sac = 0;
+      for (std::size_t i = 0; i < ns; ++i) sac += a[i] * c[i];
+      p.sac.push_back(sac);
+    }
+  }
+  return p;
+}
+
+// Offset of the lumen edge (variable projection: for each trial offset and dark-band width
+// the levels L, W, B are a linear least-squares problem). The dark band beyond the lumen
+// edge is the wall plus whatever dark tissue lies on it (the phantom's collar and strap;
+// fat, a stent): its width is searched too, from the wall to the wall plus `extra_dark_mm`,
+// so that the band's far edge does not pull the lumen edge.
 //
 // With `wall_level` finite, W is fixed to it: where the normal runs along a grid axis every
 // voxel column sees the wall at the same phase, and the offset, the band's width and its
 // level cannot all be told apart from the two partial-volume voxels across a thin wall.
-VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const SurfaceRefineOptions& o,
-                    double range_mm, double wall_level = NAN) {
+VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
   const bool fixed_w = std::isfinite(wall_level);
   VertexFit out;
-  if (s.size() < 8) return out;
-  const int n = static_cast<int>(std::ceil(range_mm / kStep));
-  const int w_lo = static_cast<int>(std::lround(o.wall_mm / kStep));
-  const int w_hi = static_cast<int>(std::lround((o.wall_mm + o.extra_dark_mm) / kStep));
-  const int w_step = 5;  // 0.25 mm
-  // edge[m][i] = Φ((d_i − m·step)/σ) for every edge position m the search visits.
-  const int m_lo = -n, m_hi = n + w_hi;
-  const std::size_t ns = s.size();
-  std::vector<double> edge(static_cast<std::size_t>(m_hi - m_lo + 1) * ns);
-  for (int m = m_lo; m <= m_hi; ++m)
-    for (std::size_t i = 0; i < ns; ++i)
-      edge[(m - m_lo) * ns + i] = response(s[i].d - m * kStep);
-  // The normal equations need, per edge position m, Σa, Σa², Σy·a (a = edge[m]), and per
-  // pair of edges only Σa_k·a_{k+w}: everything else is a sum of those.
-  const std::size_t nm = static_cast<std::size_t>(m_hi - m_lo + 1);
-  std::vector<double> sa(nm, 0.0), saa(nm, 0.0), sya(nm, 0.0);
-  double sy = 0, yy = 0;
-  for (const Sample& x : s) sy += x.value, yy += x.value * x.value;
-  for (std::size_t m = 0; m < nm; ++m)
-    for (std::size_t i = 0; i < ns; ++i) {
-      const double e = edge[m * ns + i];
-      sa[m] += e, saa[m] += e * e, sya[m] += e * s[i].value;
-    }
+  const int n = p.n;
+  if (n == 0) return out;
   std::vector<double> rss(2 * n + 1, INFINITY), width(2 * n + 1, 0.0), level(2 * n + 1, 0.0);
   double best = INFINITY;
   int best_k = 0;
+  std::size_t pair = 0;
   for (int k = -n; k <= n; ++k) {
-    const std::size_t ka = static_cast<std::size_t>(k - m_lo);
-    const double* a = &edge[ka * ns];
-    for (int w = w_lo; w <= w_hi; w += w_step) {
+    const std::size_t ka = static_cast<std::size_t>(k - p.m_lo);
+    for (int w = p.w_lo; w <= p.w_hi; w += p.w_step, ++pair) {
       const std::size_t kc = ka + static_cast<std::size_t>(w);
-      const double* c = &edge[kc * ns];
-      double sac = 0;
-      for (std::size_t i = 0; i < ns; ++i) sac += a[i] * c[i];
+      const double sac = p.sac[pair];
       // Rows (1 − a, a − c, c) for lumen, dark band, outer tissue.
       Eigen::Matrix3d A;
-      A(0, 0) = ns - 2 * sa[ka] + saa[ka];
-      A(0, 1) = A(1, 0) = sa[ka] - sa[kc] - saa[ka] + sac;
-      A(0, 2) = A(2, 0) = sa[kc] - sac;
-      A(1, 1) = saa[ka] - 2 * sac + saa[kc];
-      A(1, 2) = A(2, 1) = sac - saa[kc];
-      A(2, 2) = saa[kc];
+      A(0, 0) = p.count - 2 * p.sa[ka] + p.saa[ka];
+      A(0, 1) = A(1, 0) = p.sa[ka] - p.sa[kc] - p.saa[ka] + sac;
+      A(0, 2) = A(2, 0) = p.sa[kc] - sac;
+      A(1, 1) = p.saa[ka] - 2 * sac + p.saa[kc];
+      A(1, 2) = A(2, 1) = sac - p.saa[kc];
+      A(2, 2) = p.saa[kc];
       // A small ridge keeps the system solvable when one tissue is barely seen (no voxel
       // beyond the band, say).
       A.diagonal().array() += 1e-6;
-      const Eigen::Vector3d b(sy - sya[ka], sya[ka] - sya[kc], sya[kc]);
+      const Eigen::Vector3d b(p.sy - p.sya[ka], p.sya[ka] - p.sya[kc], p.sya[kc]);
       double r, lumen, wall;
       if (fixed_w) {
         // Unknowns L, B against y − W·(a − c).
@@ -163,11 +187,11 @@ VertexFit fitVertex(const std::vector<Sample>& s, const BoxEdge& response, const
         const Eigen::Vector2d rhs(b[0] - wall_level * A(0, 1), b[2] - wall_level * A(2, 1));
         const Eigen::Vector2d lev = M.ldlt().solve(rhs);
         lumen = lev[0], wall = wall_level;
-        r = yy - 2 * wall_level * b[1] + wall_level * wall_level * A(1, 1) - lev.dot(rhs);
+        r = p.yy - 2 * wall_level * b[1] + wall_level * wall_level * A(1, 1) - lev.dot(rhs);
       } else {
         const Eigen::Vector3d lev = A.ldlt().solve(b);
         lumen = lev[0], wall = lev[1];
-        r = yy - lev.dot(b);
+        r = p.yy - lev.dot(b);
       }
       if (!(lumen > wall)) continue;  // the lumen is the bright side
       r = std::max(0.0, r);
@@ -325,14 +349,17 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     // from the band's width do not pull it), is fixed for the final fit of each vertex.
     // (Measuring it on the first pass only and keeping it was 20% faster but put the
     // strapped region's amplitude 1.4 points further off.)
+    std::vector<Profile> profile(nv);
     std::vector<VertexFit> fit(nv);
-    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) { fit[v] = fitVertex(samples[v], response[v], o, range); });
+    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
+      profile[v] = makeProfile(samples[v], response[v], o, range);
+      fit[v] = fitVertex(profile[v]);
+    });
     std::vector<double> ok(nv), level(nv);
     for (std::size_t v = 0; v < nv; ++v) level[v] = fit[v].wall_level, ok[v] = fit[v].ok;
     const std::vector<double> wall_level = medianOverSurface(current.points, level, ok, 2 * o.patch_mm);
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
-      fit[v] = std::isfinite(wall_level[v]) ? fitVertex(samples[v], response[v], o, range, wall_level[v])
-                                            : VertexFit{};
+      fit[v] = std::isfinite(wall_level[v]) ? fitVertex(profile[v], wall_level[v]) : VertexFit{};
     });
     std::vector<double> offset(nv);
     for (std::size_t v = 0; v < nv; ++v) offset[v] = fit[v].offset, ok[v] = fit[v].ok;
