@@ -168,7 +168,7 @@ RegistrationOptions SegmentationOptions::defaultFrameRegistration() {
   RegistrationOptions o;
   o.grid_start = -8.0;
   o.grid_final = -4.0;
-  o.lambda = 0.1;
+  o.lambda = 10.0;
   return o;
 }
 

@@ -30,7 +30,7 @@ struct SegmentationOptions {
   int reference_frame = 0;
   // Registration of each frame to the reference frame (step 1) and of the reference to
   // each frame (step 3): small, smooth motions between images of the same contrast.
-  // Defaults (set by the constructor): control grid 8 -> 4 voxels, lambda 0.1 — on the
+  // Defaults (set by the constructor): control grid 8 -> 4 voxels, lambda 10 — on the
   // phantom (docs/segmentation.md) a 2-voxel final grid fits the noise and the registration's
   // default grid start (16 voxels) exceeds half the field of view.
   RegistrationOptions frame_registration = defaultFrameRegistration();

@@ -12,31 +12,30 @@ add_test(NAME segment_bad_input
 # error <= 0.1 mm, pulsation amplitude within 5% per region, no frame worse than 2x the mean.
 # The phantom draws partial volume with 12x12 in-plane samples per voxel: at its default 4x4
 # an edge along a grid axis moves in 0.375 mm steps, which is the truth's own uncertainty
-# (docs/segmentation.md). Measured: 0.076 mm, amplitudes 4.9, 5.4, 0.8, 3.3% and 11.7% in the
-# strapped region, worst frame 1.30x the mean. Mean and frame bounds are the targets; the
-# amplitude bound is 15% (5% is not reached in the strapped region, nor quite in region 1).
+# (docs/segmentation.md). Measured: 0.057 mm, amplitudes 4.2, 4.4, 0.7, 2.6, 4.0%, worst frame
+# 1.24x the mean: the bounds are the targets.
 add_test(NAME segment_volume_accuracy
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume small
           "{\"image\": {\"in_plane_supersampling\": 12}}" 0,0,-42,0,0,42,9.25
-          -- --max-mean-error 0.1 --max-amplitude-error 0.15 --max-frame-ratio 2)
+          -- --max-mean-error 0.1 --max-amplitude-error 0.05 --max-frame-ratio 2)
 
-# The same with the phantom's default 4x4 partial volume. Measured: 0.084 mm, amplitudes
-# 3.3, 0.6, 1.0, 2.2% and 10.3% in the strapped region, worst frame 1.25x the mean.
+# The same with the phantom's default 4x4 partial volume. Measured: 0.061 mm, amplitudes
+# 3.3, 0.5, 0.3, 2.2% and 6.3% in the strapped region (5% not reached there: bound 10%), worst
+# frame 1.44x the mean.
 add_test(NAME segment_volume_default_phantom
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume4 small "{}" 0,0,-42,0,0,42,9.25
-          -- --max-mean-error 0.1 --max-amplitude-error 0.15 --max-frame-ratio 2)
+          -- --max-mean-error 0.1 --max-amplitude-error 0.1 --max-frame-ratio 2)
 
 # The seed's protocol: 13 slices of 8 mm at 20 mm, 1.8 x 2.5 mm pixels; 20 frames 40 ms
 # apart to keep the test short (the bench runs 60 frames at 10 ms). Control grids in mm
 # (20 -> 10): grids in voxels span 80-320 mm along the 20 mm slices and the registration
 # diverges (the template leaves the image). Same targets as above, NOT REACHED: measured
-# 0.33 mm mean (0.25 mm at the vertices within the slices), amplitudes 2-530% off (the
-# vertices between the slices follow their neighbours' offsets), worst frame 2.09x the mean.
-# The bounds guard that.
+# 0.217 mm mean (0.156 mm at the vertices within the slices), amplitudes 0-14% off in regions
+# 0-7 and 37%, 45% in the last two, worst frame 1.34x the mean. The bounds guard that.
 add_test(NAME segment_slices_accuracy
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_slices seed
           "{\"image\": {\"frames\": 20, \"frame_interval_s\": 0.04}}" 0,0,-110,0,0,110,9.25
           --grid-start 20 --grid-final 10 --template-grid-start 20 --template-grid-final 10
-          -- --in-slices --max-mean-error 0.4 --max-amplitude-error 6 --max-frame-ratio 2.5)
+          -- --in-slices --max-mean-error 0.25 --max-amplitude-error 0.5 --max-frame-ratio 2)
 set_tests_properties(segment_volume_accuracy segment_volume_default_phantom segment_slices_accuracy
   PROPERTIES TIMEOUT 900)
