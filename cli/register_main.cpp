@@ -221,6 +221,10 @@ int main(int argc, char** argv) {
     run.summary["final_rms_residual"] = s.final_rms_residual;
     run.summary["overlap_fraction"] = s.overlap_fraction;
     run.summary["converged"] = s.converged;
+    // The floating image was mapped out of the reference (every sample fell outside it):
+    // the result is not a registration, whatever the residual says.
+    run.summary["overlap_lost"] = s.overlap_lost;
+    run.summary["overlap_lost_level"] = s.overlap_lost_level;
     run.summary["registration_time_s"] = s.time_s;
     run.summary["folded_voxel_fraction"] = double(folded) / det.data.size();
     run.summary["min_jacobian_determinant"] =

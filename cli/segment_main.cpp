@@ -47,6 +47,7 @@ nlohmann::json summaryJson(const RegistrationSummary& s) {
   return {{"initial_rms_residual", s.initial_rms_residual},
           {"final_rms_residual", s.final_rms_residual},
           {"converged", s.converged},
+          {"overlap_lost", s.overlap_lost},
           {"levels", s.levels.size()},
           {"time_s", s.time_s}};
 }

@@ -131,6 +131,7 @@ def synthetic(exe, work):
     check(not [f for f in os.listdir(out) if f.startswith(".partial")], "no temporary files left")
     summary = json.load(open(f"{out}/summary.json"))
     check(len(summary["levels"]) >= 2 and "peak_memory_mib" in summary, "summary has levels and memory")
+    check(summary.get("overlap_lost") is False, "a good pair keeps its overlap (overlap_lost false)")
     field, faff = read_field(f"{out}/displacement.nii.gz")
     check(np.allclose(faff, aff, atol=1e-4), "displacement on the reference grid")
     err = np.linalg.norm(field[obj] - u[obj], axis=-1)
