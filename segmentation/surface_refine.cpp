@@ -90,7 +90,6 @@ struct Sample {
 struct VertexFit {
   bool ok = false;
   double offset = 0;  // of the lumen edge from the current surface, mm
-  double width = 0;   // of the dark band, mm
   double wall_level = 0;  // W, image units
 };
 
@@ -158,7 +157,7 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
   VertexFit out;
   const int n = p.n;
   if (n == 0) return out;
-  std::vector<double> rss(2 * n + 1, INFINITY), width(2 * n + 1, 0.0), level(2 * n + 1, 0.0);
+  std::vector<double> rss(2 * n + 1, INFINITY), level(2 * n + 1, 0.0);
   double best = INFINITY;
   int best_k = 0;
   std::size_t pair = 0;
@@ -195,7 +194,7 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
       }
       if (!(lumen > wall)) continue;  // the lumen is the bright side
       r = std::max(0.0, r);
-      if (r < rss[k + n]) rss[k + n] = r, width[k + n] = w * kStep, level[k + n] = wall;
+      if (r < rss[k + n]) rss[k + n] = r, level[k + n] = wall;
     }
     if (rss[k + n] < best) best = rss[k + n], best_k = k;
   }
@@ -208,7 +207,6 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
     offset += 0.5 * kStep * (l - r) / (l - 2 * c + r);
   out.ok = true;
   out.offset = offset;
-  out.width = width[best_k + n];
   out.wall_level = level[best_k + n];
   return out;
 }
