@@ -9,17 +9,10 @@
 
 #include "core/error.hpp"
 #include "segmentation/surface_check.hpp"
+#include "segmentation/test_grid.hpp"
 
 namespace arteria::segmentation {
 namespace {
-
-ImageGeometry grid(std::array<int, 3> size, Vec3 spacing) {
-  ImageGeometry g;
-  g.size = size;
-  g.spacing = spacing;
-  g.origin = -0.5 * (Vec3(size[0] - 1, size[1] - 1, size[2] - 1).cwiseProduct(spacing));
-  return g;
-}
 
 TEST(Cylinder, ParsesSevenNumbersAndRejectsOthers) {
   const Cylinder c = Cylinder::parse("1,2,3,4,5,6,9.25");
@@ -33,7 +26,7 @@ TEST(Cylinder, ParsesSevenNumbersAndRejectsOthers) {
 }
 
 TEST(Cylinder, OutsideTheImageIsRefused) {
-  const ImageGeometry g = grid({40, 40, 20}, Vec3(1.5, 1.5, 3.0));  // ±29.25, ±28.5 mm
+  const ImageGeometry g = testing::centredGrid({40, 40, 20}, Vec3(1.5, 1.5, 3.0));  // ±29.25, ±28.5 mm
   EXPECT_NO_THROW(requireCylinderInside({Vec3(0, 0, -25), Vec3(0, 0, 25), 9}, g, "c"));
   EXPECT_THROW(requireCylinderInside({Vec3(0, 0, -25), Vec3(0, 0, 45), 9}, g, "c"), InvalidInput);
   EXPECT_THROW(requireCylinderInside({Vec3(25, 0, -25), Vec3(25, 0, 25), 9}, g, "c"), InvalidInput);
@@ -78,7 +71,7 @@ TEST(CylinderMesh, CappedMeshEnclosesThePrismVolume) {
 
 // Partial volume: the lumen-only image integrates to the lumen's volume in the field.
 TEST(CylinderImage, PartialVolumeIntegratesToTheAnalyticArea) {
-  const ImageGeometry g = grid({40, 40, 10}, Vec3(1.5, 1.5, 3.0));
+  const ImageGeometry g = testing::centredGrid({40, 40, 10}, Vec3(1.5, 1.5, 3.0));
   const Cylinder c{Vec3(0.3, -0.4, -10), Vec3(0.3, -0.4, 10), 9.25};
   const double field_length = 10 * 3.0;
   const ImageF lumen = makeCylinderImage(g, c, {1, 0, 0}, {1.0, 4.0, 8});
@@ -94,7 +87,7 @@ TEST(CylinderImage, PartialVolumeIntegratesToTheAnalyticArea) {
 }
 
 TEST(CylinderImage, ObliqueAxisKeepsTheCrossSectionArea) {
-  ImageGeometry g = grid({48, 48, 48}, Vec3(1.0, 1.0, 1.0));
+  ImageGeometry g = testing::centredGrid({48, 48, 48}, Vec3(1.0, 1.0, 1.0));
   const Vec3 axis = Vec3(1, 1, 2).normalized();
   const Cylinder c{-10 * axis, 10 * axis, 5.0};
   const ImageF lumen = makeCylinderImage(g, c, {1, 0, 0}, {1.0, 4.0, 4});
@@ -110,7 +103,7 @@ TEST(CylinderImage, ObliqueAxisKeepsTheCrossSectionArea) {
 }
 
 TEST(TissueIntensities, RecoveredFromAFinerNoisyRendering) {
-  const ImageGeometry g = grid({48, 48, 12}, Vec3(1.5, 1.5, 3.0));
+  const ImageGeometry g = testing::centredGrid({48, 48, 12}, Vec3(1.5, 1.5, 3.0));
   const Cylinder c{Vec3(0.4, 0.2, -15), Vec3(0.4, 0.2, 15), 9.25};
   ImageF image = makeCylinderImage(g, c, {1.0, 0.1, 0.8}, {1.0, 4.0, 12});
   // Deterministic zero-mean perturbation, ±0.02.

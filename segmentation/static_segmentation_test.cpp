@@ -11,17 +11,10 @@
 #include "core/error.hpp"
 #include "segmentation/cylinder_template.hpp"
 #include "segmentation/surface_check.hpp"
+#include "segmentation/test_grid.hpp"
 
 namespace arteria::segmentation {
 namespace {
-
-ImageGeometry grid(std::array<int, 3> size, Vec3 spacing) {
-  ImageGeometry g;
-  g.size = size;
-  g.spacing = spacing;
-  g.origin = -0.5 * (Vec3(size[0] - 1, size[1] - 1, size[2] - 1).cwiseProduct(spacing));
-  return g;
-}
 
 // Rician-free but realistic enough: Gaussian noise of sigma `noise` and a linear bias of
 // ±`bias` across x, deterministic (fixed seed).
@@ -100,7 +93,7 @@ double signedVolume(const TriangleMesh& m) {
 }
 
 TEST(GrowLumen, BallWithNoiseAndBias) {
-  const ImageGeometry g = grid({32, 32, 32}, Vec3(1.5, 1.5, 1.5));
+  const ImageGeometry g = testing::centredGrid({32, 32, 32}, Vec3(1.5, 1.5, 1.5));
   const Vec3 centre(0.7, -0.4, 0.3);
   const double radius = 12.0;
   ImageF image = ballImage(g, centre, radius);
@@ -158,7 +151,7 @@ TubeError tubeError(const TriangleMesh& mesh, const Cylinder& cylinder) {
 TEST(GrowLumen, TubeWithDarkWallAndBrightBath) {
   // The phantom's contrast: lumen 1.0, wall 0.1 (1 mm), bath 0.8 — a bright bath behind a
   // thin dark wall is where a threshold growth leaks if anything does.
-  const ImageGeometry g = grid({40, 40, 24}, Vec3(1.5, 1.5, 3.0));
+  const ImageGeometry g = testing::centredGrid({40, 40, 24}, Vec3(1.5, 1.5, 3.0));
   const Cylinder cylinder{Vec3(0.3, -0.2, -30), Vec3(-0.4, 0.5, 30), 9.25};
   TissueIntensities levels;
   levels.lumen = 1.0, levels.wall = 0.1, levels.bath = 0.8;
@@ -201,7 +194,7 @@ TEST(GrowLumen, TubeWithDarkWallAndBrightBath) {
 }
 
 TEST(GrowLumen, SameResultAtAnyThreadCount) {
-  const ImageGeometry g = grid({24, 24, 24}, Vec3(1.5, 1.5, 1.5));
+  const ImageGeometry g = testing::centredGrid({24, 24, 24}, Vec3(1.5, 1.5, 1.5));
   ImageF image = ballImage(g, Vec3::Zero(), 8.0);
   addNoiseAndBias(image, 0.05, 0.1);
   GrowResult one, two;
@@ -218,7 +211,7 @@ TEST(GrowLumen, SameResultAtAnyThreadCount) {
 }
 
 TEST(GrowLumen, BadInputIsRefused) {
-  const ImageGeometry g = grid({24, 24, 24}, Vec3(1.5, 1.5, 1.5));
+  const ImageGeometry g = testing::centredGrid({24, 24, 24}, Vec3(1.5, 1.5, 1.5));
   ImageF image = ballImage(g, Vec3::Zero(), 8.0);
   EXPECT_THROW(growLumen(image, Vec3(0, 0, 40)), InvalidInput);   // outside the image
   EXPECT_THROW(growLumen(image, Vec3(15, 15, 15)), InvalidInput);  // in the dark background
@@ -235,7 +228,7 @@ TEST(GrowLumen, BadInputIsRefused) {
 }
 
 TEST(LumenSurface, NoCrossingIsRefused) {
-  const ImageGeometry g = grid({8, 8, 8}, Vec3(1, 1, 1));
+  const ImageGeometry g = testing::centredGrid({8, 8, 8}, Vec3(1, 1, 1));
   EXPECT_THROW(lumenSurface(ImageF(g, 1, 0.0f)), InvalidInput);
   EXPECT_THROW(lumenSurface(ImageF(g, 1, 0.2f), {0.0}), InvalidOption);
 }

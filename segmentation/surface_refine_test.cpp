@@ -7,6 +7,7 @@
 
 #include "core/error.hpp"
 #include "segmentation/cylinder_template.hpp"
+#include "segmentation/test_grid.hpp"
 
 namespace arteria::segmentation {
 namespace {
@@ -14,10 +15,7 @@ namespace {
 // A hollow tube along z, oblique to nothing (the hard case: normals along the grid axes),
 // drawn with fine partial volume so that the truth is the radius to a few microns.
 ImageF tubeImage(double radius_mm, double wall_mm, double noise_sigma, unsigned seed) {
-  ImageGeometry g;
-  g.size = {32, 32, 12};
-  g.spacing = Vec3(1.5, 1.5, 3.0);
-  g.origin = -0.5 * Vec3(31 * 1.5, 31 * 1.5, 11 * 3.0);
+  const ImageGeometry g = testing::centredGrid({32, 32, 12}, Vec3(1.5, 1.5, 3.0));
   TissueIntensities tissue;
   tissue.lumen = 1.0, tissue.wall = 0.1, tissue.bath = 0.8;
   TemplateOptions draw;
