@@ -4,12 +4,14 @@ written: a 3D image where a series is expected, a cylinder outside the image, a
 non-manifold template mesh, a missing file, an unknown option."""
 import os
 import shutil
-import subprocess
 import sys
 
 import meshio
 import nibabel
 import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "oracles"))
+from refusals import refusal_failures  # noqa: E402
 
 bin_dir, work = sys.argv[1], sys.argv[2]
 tool = os.path.join(bin_dir, "arteria-segment")
@@ -41,18 +43,7 @@ cases = {
     "bad cylinder text": ["--series", series, "--cylinder", "1,2,3"],
     "no template": ["--series", series],
 }
-failures = []
-for name, args in cases.items():
-    out = os.path.join(work, "out_" + name.replace(" ", "_"))
-    run = subprocess.run([tool, *args, "--out", out, "--quiet"], capture_output=True, text=True)
-    lines = run.stderr.strip().splitlines()
-    print(f"{name}: exit {run.returncode}: {run.stderr.strip()}")
-    if run.returncode != 2:
-        failures.append(f"{name}: exit code {run.returncode}, expected 2")
-    if len(lines) != 1 or "error" not in lines[0]:
-        failures.append(f"{name}: expected one error line, got {lines}")
-    if os.path.exists(out) and os.listdir(out):
-        failures.append(f"{name}: wrote {os.listdir(out)}")
+failures = refusal_failures(tool, cases, work)
 for f in failures:
     print("FAIL:", f, file=sys.stderr)
 sys.exit(1 if failures else 0)

@@ -18,6 +18,9 @@ import h5py
 import nibabel
 import numpy as np
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "oracles"))
+from refusals import refusal_failures  # noqa: E402
+
 bin_dir, src, work, mode = sys.argv[1:5]
 rest = sys.argv[5:]
 tool = os.path.join(bin_dir, "arteria-segment")
@@ -138,17 +141,8 @@ ok = run([tool, "--series", series, "--static", static, "--seed", "0,0,0", "--ou
          capture_output=True, text=True)
 if ok.returncode != 0 or not os.path.exists(os.path.join(good, "static_mesh.vtp")):
     failures.append(f"good input: exit {ok.returncode}: {ok.stderr.strip()}")
-for name, args in cases.items():
-    out = os.path.join(work, "out_" + name.replace(" ", "_"))
-    r = run([tool, "--series", series, *args, "--out", out, "--quiet"], capture_output=True, text=True)
-    lines = r.stderr.strip().splitlines()
-    print(f"{name}: exit {r.returncode}: {r.stderr.strip()}")
-    if r.returncode != 2:
-        failures.append(f"{name}: exit code {r.returncode}, expected 2")
-    if len(lines) != 1 or "error" not in lines[0]:
-        failures.append(f"{name}: expected one error line, got {lines}")
-    if os.path.exists(out) and os.listdir(out):
-        failures.append(f"{name}: wrote {os.listdir(out)}")
+failures += refusal_failures(tool, {name: ["--series", series, *args] for name, args in cases.items()},
+                             work)
 for f in failures:
     print("FAIL:", f, file=sys.stderr)
 sys.exit(1 if failures else 0)
