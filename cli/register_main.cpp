@@ -16,6 +16,7 @@
 #include "core/image_io.hpp"
 #include "core/mesh_io.hpp"
 #include "registration/registration.hpp"
+#include "cli/registration_json.hpp"
 
 namespace fs = std::filesystem;
 using namespace arteria;
@@ -176,39 +177,28 @@ int main(int argc, char** argv) {
     run.config["flo_mask"] = flo_mask.string();
     run.config["points"] = points.string();
     run.config["mesh"] = mesh.string();
-    run.config["lambda"] = options.lambda;
-    run.config["grid_start"] = options.grid_start;
-    run.config["grid_final"] = options.grid_final;
-    run.config["intensity"] = options.intensity;
-    run.config["intensity_smoothness"] = options.intensity_smoothness;
-    run.config["tolerance_mm"] = options.tolerance_mm;
-    run.config["max_iterations"] = options.max_iterations;
-    run.config["pyramid_smoothing"] = options.pyramid_smoothing;
-    run.config["pcg_max_iterations"] = options.pcg_max_iterations;
-    run.config["direct_max_unknowns"] = options.direct_max_unknowns;
+    run.config.update(cli::registrationOptionsJson(options));
 
     const RegistrationResult result =
         registerImages(reference, floating, options, masks, nullptr, run.progress());
     run.endProgress();
-    for (const auto& line : {result.summary.briefReport()}) run.log()->info("{}", line);
+    run.log()->info("{}", result.summary.briefReport());
 
     const ImageF field = result.transform.denseField(reference.geometry);
     writeDisplacementField(run.file("displacement.nii.gz"), field);
     writeImage(run.file("warped.nii.gz"), warpImage(floating, field));
     writeImage(run.file("intensity_offset.nii.gz"),
                result.transform.intensityOffset(reference.geometry));
+    const auto mapAll = [&](const std::vector<Vec3>& p) {
+      std::vector<Vec3> out(p.size());
+      for (std::size_t i = 0; i < p.size(); ++i) out[i] = result.transform.mapPoint(p[i]);
+      return out;
+    };
     if (!points.empty()) {
-      std::vector<Vec3> mapped(pts.size());
-      for (std::size_t i = 0; i < pts.size(); ++i) mapped[i] = result.transform.mapPoint(pts[i]);
-      writePointsCsv(run.file("points.csv"), mapped);
+      writePointsCsv(run.file("points.csv"), mapAll(pts));
       run.summary["points"] = pts.size();
     }
-    if (!mesh.empty())
-      writeMappedMesh(mesh, run.file(meshOutputName(mesh)), [&](const std::vector<Vec3>& p) {
-        std::vector<Vec3> out(p.size());
-        for (std::size_t i = 0; i < p.size(); ++i) out[i] = result.transform.mapPoint(p[i]);
-        return out;
-      });
+    if (!mesh.empty()) writeMappedMesh(mesh, run.file(meshOutputName(mesh)), mapAll);
 
     const ImageF det = jacobianDeterminant(field);
     std::size_t folded = 0;

@@ -24,24 +24,13 @@
 #include "segmentation/segment_series.hpp"
 #include "segmentation/static_segmentation.hpp"
 #include "segmentation/surface_check.hpp"
+#include "cli/registration_json.hpp"
 
 using namespace arteria;
 using namespace arteria::segmentation;
 namespace fs = std::filesystem;
 
 namespace {
-
-nlohmann::json registrationJson(const RegistrationOptions& o) {
-  return {{"lambda", o.lambda},
-          {"grid_start", o.grid_start},
-          {"grid_final", o.grid_final},
-          {"intensity", o.intensity},
-          {"intensity_smoothness", o.intensity_smoothness},
-          {"tolerance_mm", o.tolerance_mm},
-          {"max_iterations", o.max_iterations},
-          {"pyramid_smoothing", o.pyramid_smoothing},
-          {"final_smoothing_mm", o.final_smoothing_mm}};
-}
 
 nlohmann::json summaryJson(const RegistrationSummary& s) {
   return {{"initial_rms_residual", s.initial_rms_residual},
@@ -220,10 +209,10 @@ int main(int argc, char** argv) {
                           {"template_smoothing_mm", grow.template_smoothing_mm},
                           {"band_inner_mm", grow.band_inner_mm},
                           {"band_outer_mm", grow.band_outer_mm},
-                          {"registration", registrationJson(grow.registration)}};
+                          {"registration", cli::registrationOptionsJson(grow.registration)}};
     run.config["frame_ref"] = options.reference_frame;
-    run.config["frame_registration"] = registrationJson(options.frame_registration);
-    run.config["template_registration"] = registrationJson(options.template_registration);
+    run.config["frame_registration"] = cli::registrationOptionsJson(options.frame_registration);
+    run.config["template_registration"] = cli::registrationOptionsJson(options.template_registration);
     run.config["wall_mm"] = options.template_image.wall_mm;
     run.config["refine"] = {{"enabled", refine.enabled},
                             {"patch_mm", refine.patch_mm},
