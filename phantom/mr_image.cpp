@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numbers>
 
@@ -90,13 +91,36 @@ struct FrameTable {
   }
 };
 
+// Signal at distance r from the axis, seen through a sub-sample cell whose extent along
+// the radial direction is `width` (mm; 0 = a point). Each radial interface (lumen | wall |
+// layer | bath | air) is a step, and a cell straddling it takes the share of its extent on
+// either side (a box filter across the step; exact for a cell edge along the step). Why:
+// point sub-samples make a voxel's value a staircase of the interface radius — with 4×4 of
+// them at 1.5 mm an interface along a grid axis moves the image only every 0.375 mm, which
+// is more than the wall's whole pulsation in a stiff region. The filtered cells make the
+// image a continuous function of the radius.
 double signalAt(const TubeModel& m, const MrImageOptions& o, double s, double r, double inner,
-                double lumen) {
-  if (r < inner) return lumen;
+                double lumen, double width = 0) {
   const double wall_out = inner + m.wall_mm();
-  if (r < wall_out) return o.wall;
-  if (r < wall_out + outerLayer_mm(m, s)) return o.layer;
-  return r < o.bath_radius_mm ? o.bath : o.air;
+  const double layer_out = wall_out + outerLayer_mm(m, s);
+  if (width <= 0) {
+    if (r < inner) return lumen;
+    if (r < wall_out) return o.wall;
+    if (r < layer_out) return o.layer;
+    return r < o.bath_radius_mm ? o.bath : o.air;
+  }
+  const auto beyond = [&](double edge) { return std::clamp((r - edge) / width + 0.5, 0.0, 1.0); };
+  return lumen + (o.wall - lumen) * beyond(inner) + (o.layer - o.wall) * beyond(wall_out) +
+         (o.bath - o.layer) * beyond(layer_out) + (o.air - o.bath) * beyond(o.bath_radius_mm);
+}
+
+// Extent (mm) along the radial direction `radial` (any length r > 0) of a cell with edge
+// vectors `cell`: the width over which the cell crosses a radial interface.
+double radialExtent(const std::array<Vec3, 3>& cell, const Vec3& radial, double r) {
+  if (!(r > 0)) return 0.0;
+  double w = 0;
+  for (const Vec3& e : cell) w += std::abs(e.dot(radial)) / r;
+  return w;
 }
 
 }  // namespace
@@ -183,9 +207,15 @@ BiasField biasField(const ImageGeometry& g, const MrImageOptions& o) {
 }
 
 double tissueSignal(const TubeModel& m, const MrImageOptions& o, const Vec3& p, double t) {
+  return tissueSignal(m, o, p, t, {Vec3::Zero(), Vec3::Zero(), Vec3::Zero()});
+}
+
+double tissueSignal(const TubeModel& m, const MrImageOptions& o, const Vec3& p, double t,
+                    const std::array<Vec3, 3>& cell) {
   const TubeCoordinates c = m.tubeCoordinates(p);
   const double lumen = o.lumen * (1.0 + o.flow_contrast * m.flowPhase(c.s_mm, t));
-  return signalAt(m, o, c.s_mm, c.r_mm, m.innerRadius_mm(c.s_mm, t), lumen);
+  return signalAt(m, o, c.s_mm, c.r_mm, m.innerRadius_mm(c.s_mm, t), lumen,
+                  radialExtent(cell, p - m.centreline(c.s_mm), c.r_mm));
 }
 
 ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_t seed,
@@ -199,6 +229,9 @@ ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_
   const int n_through = std::max(1, static_cast<int>(std::ceil(thickness / o.through_plane_step_mm)));
   const Mat3 to_mm = g.indexToPhysicalMatrix();
   const Vec3 slice_normal = g.direction.col(2);
+  // A sub-sample's cell: its edge vectors (mm).
+  const std::array<Vec3, 3> cell = {to_mm.col(0) / n_in, to_mm.col(1) / n_in,
+                                    slice_normal * (thickness / n_through)};
   // Sub-samples of a voxel, as physical offsets from its centre.
   std::vector<Vec3> offsets;
   for (int c = 0; c < n_through; ++c)
@@ -246,10 +279,12 @@ ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_
           } else {
             double sum = 0;
             for (const Vec3& d : offsets) {
-              const TubeCoordinates cs = m.tubeCoordinates(centre + d);
+              const Vec3 p = centre + d;
+              const TubeCoordinates cs = m.tubeCoordinates(p);
               double r_in, l_in;
               table.at(cs.s_mm, r_in, l_in);
-              sum += signalAt(m, o, cs.s_mm, cs.r_mm, r_in, l_in);
+              sum += signalAt(m, o, cs.s_mm, cs.r_mm, r_in, l_in,
+                              radialExtent(cell, p - m.centreline(cs.s_mm), cs.r_mm));
             }
             value = sum / static_cast<double>(offsets.size());
           }

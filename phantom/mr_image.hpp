@@ -60,9 +60,14 @@ struct BiasField {
 };
 BiasField biasField(const ImageGeometry& grid, const MrImageOptions& options);
 
-// Noise-free, bias-free signal at one LPS point and time (no partial volume).
+// Noise-free, bias-free signal at one LPS point and time: the point's own tissue.
 double tissueSignal(const TubeModel& model, const MrImageOptions& options, const Vec3& point_mm,
                     double t_s);
+// The same seen through a sub-sample cell with edge vectors `cell` (mm), as the renderer's
+// sub-samples are: each radial interface is box-filtered over the cell's extent along the
+// radius.
+double tissueSignal(const TubeModel& model, const MrImageOptions& options, const Vec3& point_mm,
+                    double t_s, const std::array<Vec3, 3>& cell);
 
 // The 4D cine series. Throws InvalidOption if validate() fails.
 ImageSeries renderCine(const TubeModel& model, const MrImageOptions& options, std::uint64_t seed,

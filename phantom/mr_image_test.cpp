@@ -97,6 +97,7 @@ TEST(MrImage, VoxelsAverageTheirSupportEvenWhenBentAndOblique) {
   const ImageGeometry& g = f.geometry;
   const Mat3 a = g.indexToPhysicalMatrix();
   const int nt = static_cast<int>(std::ceil(3.0 / o.through_plane_step_mm));
+  const std::array<Vec3, 3> cell = {a.col(0) / 3, a.col(1) / 3, g.direction.col(2) * (3.0 / nt)};
   int differing = 0;
   double worst = 0;
   for (int k = 0; k < 12; ++k)
@@ -110,7 +111,7 @@ TEST(MrImage, VoxelsAverageTheirSupportEvenWhenBentAndOblique) {
               const Vec3 x = g.indexToPhysical(Vec3(i, j, k)) +
                              a * Vec3((q + 0.5) / 3 - 0.5, (b + 0.5) / 3 - 0.5, 0) +
                              g.direction.col(2) * (((c + 0.5) / nt - 0.5) * 3.0);
-              sum += tissueSignal(m, o, x, 0.0);
+              sum += tissueSignal(m, o, x, 0.0, cell);
             }
         const double d = std::abs(f.at(i, j, k) - sum / n);
         worst = std::max(worst, d);
@@ -120,6 +121,53 @@ TEST(MrImage, VoxelsAverageTheirSupportEvenWhenBentAndOblique) {
   // radius table may move a sub-sample lying within 1e-5 mm of an interface.
   EXPECT_LT(differing, 36 * 36 * 12 / 1000);
   EXPECT_LT(worst, 0.02);
+}
+
+TEST(MrImage, PartialVolumeIsTheTissueShareOfTheVoxel) {
+  // Oracle: each voxel of a straight tube along z averaged over 64 x 64 point samples (the
+  // tissue's area share to ~0.02 mm). The renderer's 4 x 4 box-filtered sub-samples must
+  // agree far better than 4 x 4 point samples do: those move an interface along a grid axis
+  // only every 0.375 mm, and every voxel the interfaces cross is off by up to 1/8 of the
+  // contrast.
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o = oneFrame();
+  o.size = {20, 20, 1};
+  o.bias_amplitude = 0;
+  o.snr = 0;
+  o.in_plane_supersampling = 4;
+  const ImageSeries cine = renderCine(m, o, 1);
+  const ImageF& f = cine.frames[0];
+  const ImageGeometry& g = f.geometry;
+  const Mat3 a = g.indexToPhysicalMatrix();
+  // In-plane n x n points, through the slice the renderer's own steps (the slice lies in
+  // the collar, whose radius changes along the axis).
+  const int nt = static_cast<int>(std::ceil(3.0 / o.through_plane_step_mm));
+  const auto average = [&](int i, int j, int n) {
+    double sum = 0;
+    for (int c = 0; c < nt; ++c)
+      for (int b = 0; b < n; ++b)
+        for (int q = 0; q < n; ++q)
+          sum += tissueSignal(m, o,
+                              g.indexToPhysical(Vec3(i, j, 0)) + a * Vec3((q + 0.5) / n - 0.5, (b + 0.5) / n - 0.5, 0) +
+                                  g.direction.col(2) * (((c + 0.5) / nt - 0.5) * 3.0),
+                              0.0);
+    return sum / (n * n * nt);
+  };
+  double worst_filtered = 0, worst_points = 0, sum_filtered = 0, sum_points = 0;
+  int edge_voxels = 0;
+  for (int j = 0; j < 20; ++j)
+    for (int i = 0; i < 20; ++i) {
+      const double exact = average(i, j, 64);
+      const double points = average(i, j, 4);
+      if (std::abs(exact - average(i, j, 2)) < 1e-9) continue;  // (almost surely) one tissue only
+      ++edge_voxels;
+      const double df = std::abs(f.at(i, j, 0) - exact), dp = std::abs(points - exact);
+      worst_filtered = std::max(worst_filtered, df), sum_filtered += df;
+      worst_points = std::max(worst_points, dp), sum_points += dp;
+    }
+  ASSERT_GT(edge_voxels, 40);
+  EXPECT_LT(worst_filtered, 0.01);  // measured 0.006; 4 x 4 points: 0.037
+  EXPECT_LT(sum_filtered, 0.25 * sum_points);
 }
 
 TEST(MrImage, NoiseIsRicianWithTheRequestedSnr) {
