@@ -1,13 +1,13 @@
 // arteria-estimate: wall stiffness per region from segmented surfaces and measured
 // pressures, with the ROUKF (assimilation/) driving a wall model (fsi/).
 #include <cmath>
-#include <fstream>
 #include <sstream>
 
 #include "assimilation/ensemble.hpp"
 #include "assimilation/roukf.hpp"
 #include "cli/app.hpp"
 #include "core/atomic_file.hpp"
+#include "core/csv.hpp"
 #include "core/error.hpp"
 #include "core/mesh_io.hpp"
 #include "core/plot.hpp"
@@ -44,27 +44,15 @@ struct EstimateOptions {
 // Region labels 1..K, one per node of the reference surface, from a CSV with header
 // `region` (other columns ignored).
 std::vector<int> readRegionFile(const fs::path& file, std::size_t nodes, int& regions) {
-  std::ifstream in(file);
-  if (!in) throw IoError(file, "cannot open");
-  std::string line;
-  if (!std::getline(in, line)) throw IoError(file, "empty file");
-  std::vector<std::string> header;
-  std::stringstream hs(line);
-  for (std::string h; std::getline(hs, h, ',');) header.push_back(h);
-  const auto col = std::find(header.begin(), header.end(), "region") - header.begin();
-  if (col == static_cast<long>(header.size())) throw IoError(file, "no 'region' column");
+  const CsvTable t = readCsv(file);
+  const int col = t.column("region");
+  if (col < 0) throw IoError(file, "no 'region' column");
   std::vector<int> labels;
-  int max_label = 0, number = 1;
-  while (std::getline(in, line)) {
-    ++number;
-    if (line.empty()) continue;
-    std::stringstream ls(line);
-    std::string field;
-    for (long c = 0; c <= col; ++c) std::getline(ls, field, ',');
-    char* end = nullptr;
-    const long v = std::strtol(field.c_str(), &end, 10);
-    if (end == field.c_str() || v < 1)
-      throw IoError(file, "line " + std::to_string(number) + ": region must be an integer >= 1");
+  int max_label = 0;
+  for (std::size_t r = 0; r < t.rows.size(); ++r) {
+    const double v = t.number(r, col);
+    if (v < 1 || v != std::floor(v) || v > 1e6)
+      throw IoError(file, "line " + std::to_string(t.line[r]) + ": region must be an integer >= 1");
     labels.push_back(static_cast<int>(v) - 1);
     max_label = std::max(max_label, static_cast<int>(v));
   }

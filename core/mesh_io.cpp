@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "core/atomic_file.hpp"
+#include "core/csv.hpp"
 #include "core/detail_mesh_io.hpp"
 #include "core/hdf5.hpp"
 
@@ -151,52 +152,14 @@ template CellSoup toCellSoup<3>(const SimplexMesh<3>&);
 template CellSoup toCellSoup<4>(const SimplexMesh<4>&);
 
 std::vector<Vec3> parsePointsCsv(std::string_view bytes, const fs::path& file) {
-  std::vector<Vec3> points;
-  int column[3] = {-1, -1, -1};
-  bool have_header = false;
-  std::size_t line_no = 0, pos = 0;
-  std::vector<std::string_view> fields;
-  while (pos < bytes.size()) {
-    std::size_t eol = bytes.find('\n', pos);
-    if (eol == std::string_view::npos) eol = bytes.size();
-    const std::string_view line = trim(bytes.substr(pos, eol - pos));
-    pos = eol + 1;
-    ++line_no;
-    if (line.empty() || line.front() == '#') continue;
-    fields.clear();
-    for (std::size_t start = 0;;) {
-      const std::size_t comma = line.find(',', start);
-      fields.push_back(trim(line.substr(start, comma == std::string_view::npos ? comma : comma - start)));
-      if (comma == std::string_view::npos) break;
-      start = comma + 1;
-    }
-    const std::string at = "line " + std::to_string(line_no) + ": ";
-    if (!have_header) {
-      for (int i = 0; i < static_cast<int>(fields.size()); ++i) {
-        std::string name(fields[i]);
-        std::erase(name, '"');
-        for (auto& ch : name) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-        for (int a = 0; a < 3; ++a)
-          if (name == std::string(1, static_cast<char>('x' + a)) && column[a] < 0) column[a] = i;
-      }
-      if (column[0] < 0 || column[1] < 0 || column[2] < 0)
-        throw IoError(file, at + "header must name the columns x,y,z, got '" + std::string(line) + "'");
-      have_header = true;
-      continue;
-    }
-    Vec3 p;
-    for (int a = 0; a < 3; ++a) {
-      const std::string axis(1, static_cast<char>('x' + a));
-      if (column[a] >= static_cast<int>(fields.size()))
-        throw IoError(file, at + "has " + std::to_string(fields.size()) + " columns, column '" + axis + "' is missing");
-      if (!parseNumber(fields[column[a]], p[a]))
-        throw IoError(file, at + "column '" + axis + "' is not a number: '" + std::string(fields[column[a]]) + "'");
-      if (!std::isfinite(p[a]))
-        throw IoError(file, at + "column '" + axis + "' is not finite");
-    }
-    points.push_back(p);
-  }
-  if (!have_header) throw IoError(file, "no header line (expected x,y,z)");
+  const CsvTable t = parseCsv(bytes, file);
+  int column[3];
+  for (int a = 0; a < 3; ++a)
+    if ((column[a] = t.column(std::string(1, static_cast<char>('x' + a)))) < 0)
+      throw IoError(file, "header must name the columns x,y,z");
+  std::vector<Vec3> points(t.rows.size());
+  for (std::size_t r = 0; r < t.rows.size(); ++r)
+    for (int a = 0; a < 3; ++a) points[r][a] = t.number(r, column[a]);
   return points;
 }
 

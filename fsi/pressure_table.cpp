@@ -2,10 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <numeric>
-#include <sstream>
 
+#include "core/csv.hpp"
 #include "core/error.hpp"
 
 namespace arteria::fsi {
@@ -64,52 +63,12 @@ double PressureTable::at(double t, const AxialWeights& where) const {
 
 namespace {
 
-std::vector<std::string> splitCsvLine(const std::string& line) {
-  std::vector<std::string> fields;
-  std::stringstream ss(line);
-  std::string field;
-  while (std::getline(ss, field, ',')) {
-    while (!field.empty() && (field.back() == '\r' || field.back() == ' ')) field.pop_back();
-    fields.push_back(field);
-  }
-  return fields;
-}
-
-double parseNumber(const std::string& text, const std::filesystem::path& file, int line) {
-  std::size_t used = 0;
-  double v = 0;
-  try {
-    v = std::stod(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != text.size() || !std::isfinite(v))
-    throw IoError(file, "line " + std::to_string(line) + ": '" + text + "' is not a finite number");
-  return v;
-}
-
-// Rows of numbers after a header; `header` receives the header fields.
-std::vector<std::vector<double>> readNumericCsv(const std::filesystem::path& file,
-                                                std::vector<std::string>& header) {
-  std::ifstream in(file);
-  if (!in) throw IoError(file, "cannot open");
-  std::string line;
-  if (!std::getline(in, line)) throw IoError(file, "empty file");
-  header = splitCsvLine(line);
-  std::vector<std::vector<double>> rows;
-  int number = 1;
-  while (std::getline(in, line)) {
-    ++number;
-    if (line.empty() || line == "\r") continue;
-    const auto fields = splitCsvLine(line);
-    if (fields.size() != header.size())
-      throw IoError(file, "line " + std::to_string(number) + " has " + std::to_string(fields.size()) +
-                              " fields, the header " + std::to_string(header.size()));
-    std::vector<double> row;
-    for (const auto& f : fields) row.push_back(parseNumber(f, file, number));
-    rows.push_back(std::move(row));
-  }
-  if (rows.empty()) throw IoError(file, "no data rows");
+// The table's rows as numbers; IoError if there is none or a field is not a finite number.
+std::vector<std::vector<double>> numericRows(const CsvTable& t) {
+  if (t.rows.empty()) throw IoError(t.file, "no data rows");
+  std::vector<std::vector<double>> rows(t.rows.size(), std::vector<double>(t.header.size()));
+  for (std::size_t r = 0; r < t.rows.size(); ++r)
+    for (std::size_t c = 0; c < t.header.size(); ++c) rows[r][c] = t.number(r, static_cast<int>(c));
   return rows;
 }
 
@@ -117,11 +76,13 @@ std::vector<std::vector<double>> readNumericCsv(const std::filesystem::path& fil
 
 PressureTable readPressureCsv(const std::filesystem::path& pressure_csv,
                               const std::filesystem::path& probes_csv) {
-  std::vector<std::string> header, probe_header;
-  const auto rows = readNumericCsv(pressure_csv, header);
+  const CsvTable pressures = readCsv(pressure_csv), probes = readCsv(probes_csv);
+  const std::vector<std::string>& header = pressures.header;
+  const std::vector<std::string>& probe_header = probes.header;
+  const auto rows = numericRows(pressures);
   if (header.size() < 2 || header[0] != "time_s")
     throw IoError(pressure_csv, "header must start with time_s and name at least one probe");
-  const auto probe_rows = readNumericCsv(probes_csv, probe_header);
+  const auto probe_rows = numericRows(probes);
   if (probe_header.size() < 4 || probe_header[0] != "x" || probe_header[1] != "y" ||
       probe_header[2] != "z" || probe_header[3] != "s_mm")
     throw IoError(probes_csv, "header must be x,y,z,s_mm");
@@ -132,8 +93,10 @@ PressureTable readPressureCsv(const std::filesystem::path& pressure_csv,
     if (name.rfind(prefix, 0) != 0 || name.size() < prefix.size() + 3 ||
         name.substr(name.size() - 2) != "mm")
       throw IoError(pressure_csv, "column '" + name + "' is not of the form p_mmHg@s=<s>mm");
-    const double s = parseNumber(name.substr(prefix.size(), name.size() - prefix.size() - 2),
-                                 pressure_csv, 1);
+    double s = 0;
+    if (!parseCsvNumber(std::string_view(name).substr(prefix.size(), name.size() - prefix.size() - 2), s) ||
+        !std::isfinite(s))
+      throw IoError(pressure_csv, "column '" + name + "': the probe position is not a finite number");
     const auto match = std::find_if(probe_rows.begin(), probe_rows.end(), [&](const auto& r) {
       return std::abs(r[3] - s) < 5e-4;  // s is written with 3 decimals
     });
