@@ -37,6 +37,7 @@ struct EstimateOptions {
   double wall_mm = 1.0;
   double poisson = 0.45;
   int reference_frame = 0;
+  std::string reference_surface = "fitted";  // or "frame"
   std::string direction = "axis";
   double period_s = 0.0;        // 0: frames × frame interval
 };
@@ -85,11 +86,16 @@ void run(const EstimateOptions& o, const cli::CommonOptions& common) {
   if (surfaces.frameCount() < 2) throw InvalidInput(o.surfaces.string(), "needs at least 2 frames");
   if (o.reference_frame < 0 || o.reference_frame >= static_cast<int>(surfaces.frameCount()))
     throw InvalidOption("--reference-frame", "outside 0.." + std::to_string(surfaces.frameCount() - 1));
+  if (o.reference_surface != "fitted" && o.reference_surface != "frame")
+    throw InvalidOption("--reference-surface", "'" + o.reference_surface + "' is neither 'fitted' nor 'frame'");
+  const bool fitted_reference = o.reference_surface == "fitted";
   const fs::path probes = o.probes.empty() ? o.pressure.parent_path() / "probes.csv" : o.probes;
   fsi::PressureTable pressure = fsi::readPressureCsv(o.pressure, probes);
 
   TriangleMesh reference = surfaces.frame(o.reference_frame);
   const fsi::Axis axis = fsi::fitAxis(reference.points);
+  if (fitted_reference)
+    reference = fsi::fittedReferenceWall(surfaces, pressure, axis, surfaces.time_s[o.reference_frame]);
   int regions = o.regions;
   std::vector<int> labels;
   if (!o.region_file.empty()) {
@@ -146,7 +152,8 @@ void run(const EstimateOptions& o, const cli::CommonOptions& common) {
                  {"init_from", o.init_from.string()}, {"engine", o.engine},
                  {"workers", ensemble->workers()},  {"e0_mpa", o.e0_mpa},
                  {"wall_thickness_mm", o.wall_mm},  {"poisson", o.poisson},
-                 {"reference_frame", o.reference_frame}, {"direction", o.direction},
+                 {"reference_frame", o.reference_frame}, {"reference_surface", o.reference_surface},
+                 {"direction", o.direction},
                  {"period_s", wall.period_s},       {"threads", common.threads}};
   log->info("arteria-estimate: {} nodes, {} regions, {} frames, period {:.3f} s, engine {} ({} workers)",
             reference.points.size(), regions, frame_times.size(), wall.period_s, ensemble->engine(),
@@ -284,7 +291,12 @@ int main(int argc, char** argv) {
   app.add_option("--e0", o.e0_mpa, "Reference modulus E0 (MPa)")->capture_default_str();
   app.add_option("--wall-thickness", o.wall_mm, "Wall thickness h (mm)")->capture_default_str();
   app.add_option("--poisson", o.poisson, "Poisson ratio ν")->capture_default_str();
-  app.add_option("--reference-frame", o.reference_frame, "Frame whose surface is the unloaded model")->capture_default_str();
+  app.add_option("--reference-frame", o.reference_frame, "Frame at which the model is its reference wall (δp = 0)")
+      ->capture_default_str();
+  app.add_option("--reference-surface", o.reference_surface,
+                 "The reference wall: 'fitted' (that frame's wall as all frames see it: 1/r per node fitted "
+                 "linearly in the pressure) or 'frame' (that frame's surface as segmented)")
+      ->capture_default_str();
   app.add_option("--direction", o.direction, "Wall motion: axis (normal to the axis) or normal (surface normal)")
       ->check(CLI::IsMember({"axis", "normal"}))->capture_default_str();
   app.add_option("--period", o.period_s, "Cycle period in s (default: frames × frame interval)");

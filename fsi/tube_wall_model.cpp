@@ -101,6 +101,42 @@ std::shared_ptr<const TubeWallData> makeTubeWallData(TriangleMesh reference,
   return data;
 }
 
+TriangleMesh fittedReferenceWall(const SurfaceSeries& surfaces, const PressureTable& pressure,
+                                 const Axis& axis, double time_s) {
+  TriangleMesh wall = surfaces.frame(0);
+  const std::size_t frames = surfaces.frameCount();
+  const double n = static_cast<double>(frames);
+  for (std::size_t i = 0; i < wall.points.size(); ++i) {
+    double axial = 0;
+    Vec3 direction = Vec3::Zero();
+    std::vector<double> inverse_radius(frames);
+    for (std::size_t f = 0; f < frames; ++f) {
+      const Vec3& x = surfaces.points[f][i];
+      const Vec3 r = axis.radial(x);
+      if (!(r.norm() > 0))
+        throw InvalidInput("surfaces", "node " + std::to_string(i) + " lies on the axis in frame " +
+                                           std::to_string(f));
+      axial += axis.axial(x) / n;
+      direction += r.normalized();
+      inverse_radius[f] = 1.0 / r.norm();
+    }
+    const auto where = pressure.axialWeights(axial, axis.point, axis.direction);
+    double p_mean = 0, y_mean = 0;
+    std::vector<double> p(frames);
+    for (std::size_t f = 0; f < frames; ++f) {
+      p[f] = pressure.at(surfaces.time_s[f], where);
+      p_mean += p[f] / n, y_mean += inverse_radius[f] / n;
+    }
+    double spp = 0, spy = 0;
+    for (std::size_t f = 0; f < frames; ++f)
+      spp += (p[f] - p_mean) * (p[f] - p_mean), spy += (p[f] - p_mean) * (inverse_radius[f] - y_mean);
+    const double slope = spp > 0 ? spy / spp : 0.0;  // constant pressure: the mean
+    const double radius = 1.0 / (y_mean + slope * (pressure.at(time_s, where) - p_mean));
+    wall.points[i] = axis.point + axial * axis.direction + radius * direction.normalized();
+  }
+  return wall;
+}
+
 TubeWallModel::TubeWallModel(std::shared_ptr<const TubeWallData> data, Eigen::VectorXd theta0,
                              double gamma)
     : data_(std::move(data)), theta_(std::move(theta0)), time_(data_->options.reference_time_s) {

@@ -84,6 +84,18 @@ std::shared_ptr<const TubeWallData> makeTubeWallData(TriangleMesh reference,
                                                      const TubeWallOptions& options,
                                                      const Axis* axis = nullptr);
 
+// The wall at `time_s` (a frame's time) as the whole series sees it: per node, 1/r over the
+// frames (r its distance to `axis`) fitted by least squares as a straight line in the
+// pressure at the node's axial position, evaluated at the pressure at `time_s`; placed at
+// the node's mean axial position along its mean radial direction. The thin-wall law makes
+// 1/R linear in p whatever E is (1/R = 1/R0 − c δp / E), so for a wall that follows it this
+// is exactly that frame's wall, while a segmentation error of one frame is averaged with
+// the others'. Why: the model moves from its reference surface, so an error there shifts
+// every δR it predicts; one frame's error (±0.02 mm per region at SNR 20,
+// docs/segmentation.md) put E 5–13% off (docs/wall_model.md).
+TriangleMesh fittedReferenceWall(const SurfaceSeries& surfaces, const PressureTable& pressure,
+                                 const Axis& axis, double time_s);
+
 // Regions by equal axial extent: K slabs between the smallest and largest axial coordinate
 // of the nodes.
 std::vector<int> regionsByAxialExtent(const std::vector<Vec3>& points_mm, const Axis& axis,

@@ -107,6 +107,25 @@ TEST(TubeWallModel, DisplacementFollowsThinWalledTubeFormula) {
   for (std::size_t i = 0; i < x.size(); ++i) EXPECT_LT((later[i] - x[i]).norm(), 1e-9);
 }
 
+TEST(TubeWallModel, FittedReferenceWallIsTheFrameWithoutItsNoise) {
+  // Noise-free: the fit gives frame 0 back exactly (the law is linear in 1/R). With 0.1 mm
+  // noise per node and frame: far closer to the true frame 0 than the noisy frame is.
+  const auto exact = makeTwin(0.0), noisy = makeTwin(0.1);
+  const auto& truth = exact.data->surfaces.points[0];
+  const auto worst = [&](const std::vector<Vec3>& x) {
+    double w = 0, sum = 0;
+    for (std::size_t i = 0; i < x.size(); ++i) w = std::max(w, (x[i] - truth[i]).norm()), sum += (x[i] - truth[i]).norm();
+    return std::pair(w, sum / x.size());
+  };
+  const auto fit_exact = fittedReferenceWall(exact.data->surfaces, exact.data->pressure, exact.data->axis, 0.0);
+  EXPECT_LT(worst(fit_exact.points).first, 1e-9);
+  const auto fit_noisy = fittedReferenceWall(noisy.data->surfaces, noisy.data->pressure, noisy.data->axis, 0.0);
+  const double frame_error = worst(noisy.data->surfaces.points[0]).second;
+  const double fit_error = worst(fit_noisy.points).second;
+  EXPECT_NEAR(frame_error, 0.1 * std::sqrt(2 / std::numbers::pi), 0.005);  // E|N(0, 0.1)|
+  EXPECT_LT(fit_error, 0.6 * frame_error);
+}
+
 TEST(TubeWallModel, ObservesZeroDistanceAtTheTruth) {
   const auto twin = makeTwin(0.0);
   TubeWallModel model(twin.data, twin.theta_true, 1.0);
