@@ -6,6 +6,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <immintrin.h>
+
 #include <chrono>
 #include <cmath>
 #include <vector>
@@ -20,81 +22,130 @@ double secondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-// Row-parallel loops over the n entries of a state. Every row is computed by one task in a
-// fixed order over particles and columns, so the result does not depend on the split.
+// The rows of a state go in fixed blocks of kBlock: a block of the r particle columns, of
+// x⁺ and of L (r · kBlock doubles each) stays in L1/L2 while it is combined. Every row is
+// computed by one task in a fixed order over particles and columns, and the block
+// boundaries do not depend on the thread count, so neither do the results.
+constexpr Eigen::Index kBlock = 256;
+
+// f(b, e) for every block [b, e) of [0, n), in parallel.
 template <class F>
-void forRows(Eigen::Index n, F&& f) {
-  constexpr Eigen::Index kGrain = 1024;  // a block of particles and L stays in L2
-  if (n <= kGrain) {
-    f(Eigen::Index{0}, n);
+void forBlocks(Eigen::Index n, F&& f) {
+  const Eigen::Index blocks = (n + kBlock - 1) / kBlock;
+  auto run = [&](Eigen::Index first, Eigen::Index last) {
+    for (Eigen::Index q = first; q < last; ++q) f(q * kBlock, std::min(n, (q + 1) * kBlock));
+  };
+  constexpr Eigen::Index kBlocksPerTask = 16;
+  if (blocks <= kBlocksPerTask) {
+    run(0, blocks);
     return;
   }
-  tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, n, kGrain),
+  tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, blocks, kBlocksPerTask),
                     [&](const tbb::blocked_range<Eigen::Index>& range) {
-                      f(range.begin(), range.end());
+                      run(range.begin(), range.end());
                     });
 }
 
-// One output column as a weighted sum of input columns. Terms with a zero coefficient are
-// dropped: the simplex points, and C I with C lower triangular, are about half zeros
-// (I(i)_k = 0 for k < i − 1), which halves the algebra (canonical and star: more).
-struct Combination {
-  double* out = nullptr;
-  const double* start = nullptr;  // added first if not null
+// The non-zero coefficients of one output column as a weighted sum of input columns, in
+// increasing input order. The simplex points, and C I with C lower triangular, are about
+// half zeros (I(i)_k = 0 for k < i − 1), which halves the multiply–adds.
+struct Terms {
+  std::vector<Eigen::Index> input;
   std::vector<double> coeff;
-  std::vector<const double*> src;
 };
 
-Combination combination(double* out, const double* start, const Eigen::MatrixXd& in,
-                        const double* coeff) {
-  Combination c{out, start, {}, {}};
-  for (Eigen::Index t = 0; t < in.cols(); ++t)
-    if (coeff[t] != 0.0) {
-      c.coeff.push_back(coeff[t]);
-      c.src.push_back(in.col(t).data());
-    }
-  return c;
-}
-
-// out[j] = start[j] + Σ_t coeff[t] · src[t][j], t in increasing order, for j in [b, e).
-// Rows go in chunks of 8 whose partial sums stay in registers (one load per multiply–add
-// instead of three); every row's sum has the same order whatever the chunking.
-void weightedSum(const Combination& c, Eigen::Index b, Eigen::Index e) {
-  constexpr int kChunk = 8;
-  const std::size_t terms = c.coeff.size();
-  const double* coeff = c.coeff.data();
-  const double* const* src = c.src.data();
-  const double* start = c.start;
-  double* o = c.out;
-  Eigen::Index j = b;
-  for (; j + kChunk <= e; j += kChunk) {
-    double acc[kChunk];
-    for (int q = 0; q < kChunk; ++q) acc[q] = start ? start[j + q] : 0.0;
-    for (std::size_t t = 0; t < terms; ++t) {
-      const double w = coeff[t];
-      const double* x = src[t] + j;
-      for (int q = 0; q < kChunk; ++q) acc[q] += w * x[q];
-    }
-    for (int q = 0; q < kChunk; ++q) o[j + q] = acc[q];
-  }
-  for (; j < e; ++j) {
-    double acc = start ? start[j] : 0.0;
-    for (std::size_t t = 0; t < terms; ++t) acc += coeff[t] * src[t][j];
-    o[j] = acc;
-  }
-}
-
-// out[k] = Σ_i coeff(i, k) · in(:, i) over rows [0, rows), row-parallel.
-void combineColumns(const Eigen::MatrixXd& in, const Eigen::MatrixXd& coeff,
-                    const std::vector<double*>& out, Eigen::Index rows, bool parallel) {
-  std::vector<Combination> combos;
+// One Terms per column of `coeff` (inputs × outputs).
+std::vector<Terms> nonZeroTerms(const Eigen::MatrixXd& coeff) {
+  std::vector<Terms> terms(static_cast<std::size_t>(coeff.cols()));
   for (Eigen::Index k = 0; k < coeff.cols(); ++k)
-    combos.push_back(combination(out[static_cast<std::size_t>(k)], nullptr, in, coeff.col(k).data()));
-  auto run = [&](Eigen::Index b, Eigen::Index e) {
-    for (const Combination& c : combos) weightedSum(c, b, e);
-  };
-  if (parallel) forRows(rows, run);
-  else run(0, rows);
+    for (Eigen::Index t = 0; t < coeff.rows(); ++t)
+      if (coeff(t, k) != 0.0) {
+        terms[static_cast<std::size_t>(k)].input.push_back(t);
+        terms[static_cast<std::size_t>(k)].coeff.push_back(coeff(t, k));
+      }
+  return terms;
+}
+
+// Rows [j, rows) of weightedSum one by one (the remainder of the vector loops).
+void weightedSumRows(const Terms& terms, const double* start, const double* in,
+                     Eigen::Index ld_in, double* out, Eigen::Index j, Eigen::Index rows) {
+  for (; j < rows; ++j) {
+    double acc = start ? start[j] : 0.0;
+    for (std::size_t t = 0; t < terms.coeff.size(); ++t)
+      acc += terms.coeff[t] * in[terms.input[t] * ld_in + j];
+    out[j] = acc;
+  }
+}
+
+// weightedSumRows with AVX, 16 rows at a time in four 4-lane registers (one load per
+// multiply–add; the loop is instruction-bound once a block is in L1). Lane for lane the same
+// multiplications and additions in the same order as the scalar loop (no fused
+// multiply–add), so the same bits whatever the vector width or the chunking.
+__attribute__((target("avx"))) void weightedSumAvx(const Terms& terms, const double* start,
+                                                   const double* in, Eigen::Index ld_in,
+                                                   double* out, Eigen::Index rows) {
+  constexpr int kWide = 16;
+  const std::size_t count = terms.coeff.size();
+  Eigen::Index j = 0;
+  for (; j + kWide <= rows; j += kWide) {
+    __m256d a0 = _mm256_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
+    if (start) {
+      a0 = _mm256_loadu_pd(start + j);
+      a1 = _mm256_loadu_pd(start + j + 4);
+      a2 = _mm256_loadu_pd(start + j + 8);
+      a3 = _mm256_loadu_pd(start + j + 12);
+    }
+    for (std::size_t t = 0; t < count; ++t) {
+      const __m256d w = _mm256_set1_pd(terms.coeff[t]);
+      const double* x = in + terms.input[t] * ld_in + j;
+      a0 = _mm256_add_pd(a0, _mm256_mul_pd(w, _mm256_loadu_pd(x)));
+      a1 = _mm256_add_pd(a1, _mm256_mul_pd(w, _mm256_loadu_pd(x + 4)));
+      a2 = _mm256_add_pd(a2, _mm256_mul_pd(w, _mm256_loadu_pd(x + 8)));
+      a3 = _mm256_add_pd(a3, _mm256_mul_pd(w, _mm256_loadu_pd(x + 12)));
+    }
+    _mm256_storeu_pd(out + j, a0);
+    _mm256_storeu_pd(out + j + 4, a1);
+    _mm256_storeu_pd(out + j + 8, a2);
+    _mm256_storeu_pd(out + j + 12, a3);
+  }
+  weightedSumRows(terms, start, in, ld_in, out, j, rows);
+}
+
+const bool kHaveAvx = __builtin_cpu_supports("avx");
+
+// out = start + Σ_t coeff_t · in(:, t) over `rows` rows (start null: 0), the terms in order.
+// Without AVX (CPUs before 2011) the scalar loop, slower but the same bits.
+void weightedSum(const Terms& terms, const double* start, const double* in, Eigen::Index ld_in,
+                 double* out, Eigen::Index rows) {
+  if (kHaveAvx) weightedSumAvx(terms, start, in, ld_in, out, rows);
+  else weightedSumRows(terms, start, in, ld_in, out, 0, rows);
+}
+
+// Output 0 of `terms` to `first`, output k ≥ 1 to rest + (k − 1) · ld_rest: the mean and
+// basis [x⁻, L] (or [z̄, HL]) of the columns of `in`.
+void combine(const std::vector<Terms>& terms, const double* in, Eigen::Index ld_in, double* first,
+             double* rest, Eigen::Index ld_rest, Eigen::Index rows) {
+  for (std::size_t k = 0; k < terms.size(); ++k)
+    weightedSum(terms[k], nullptr, in, ld_in,
+                k == 0 ? first : rest + static_cast<Eigen::Index>(k - 1) * ld_rest, rows);
+}
+
+// Sampling of `rows` rows: particle i = x + L S(:, i). The one routine both the first
+// sampling and the fused pass use, so that they agree bit for bit.
+void sampleRows(const std::vector<Terms>& S, const double* x, const double* L, Eigen::Index ld_L,
+                double* particles, Eigen::Index ld_particles, Eigen::Index rows) {
+  for (std::size_t i = 0; i < S.size(); ++i)
+    weightedSum(S[i], x, L, ld_L, particles + static_cast<Eigen::Index>(i) * ld_particles, rows);
+}
+
+// S = chol(U⁻¹) I (p × r) as non-zero terms per particle: x(i) = x⁺ + L S(:, i). False if
+// U⁻¹ is not positive definite.
+bool samplingTerms(const Eigen::MatrixXd& Uinv, const SigmaPoints& sigma, std::vector<Terms>& S) {
+  Eigen::LLT<Eigen::MatrixXd> llt(Uinv);
+  if (llt.info() != Eigen::Success) return false;
+  const Eigen::MatrixXd C = llt.matrixL();
+  S = nonZeroTerms(C * sigma.points);
+  return true;
 }
 
 // Column 0: the weights α (the mean); columns 1..p: α I(i)ᵀ (the basis).
@@ -167,35 +218,50 @@ Eigen::MatrixXd RoukfFilter::thetaCovariance() const {
   return 0.5 * (P + P.transpose());
 }
 
-void RoukfFilter::sample(Eigen::MatrixXd& particles) const {
-  Eigen::LLT<Eigen::MatrixXd> llt(Uinv_);
-  if (llt.info() != Eigen::Success)
+void RoukfFilter::sample() {
+  std::vector<Terms> S;
+  if (!samplingTerms(Uinv_, sigma_, S))
     throw Error(fmt::format("ROUKF: U⁻¹ lost positive definiteness at t = {} s", time_));
-  const Eigen::MatrixXd C = llt.matrixL();
-  const Eigen::MatrixXd S = C * sigma_.points;  // p × r: x(i) = x⁺ + L S(:, i)
-  const int r = sigma_.count();
-  if (particles.rows() != n_ || particles.cols() != r) particles.resize(n_, r);
-  std::vector<Combination> combos;
-  for (int i = 0; i < r; ++i)
-    combos.push_back(combination(particles.col(i).data(), x_.data(), L_, S.col(i).data()));
-  forRows(n_, [&](Eigen::Index b, Eigen::Index e) {
-    for (const Combination& c : combos) weightedSum(c, b, e);
+  if (particles_.rows() != n_ || particles_.cols() != sigma_.count())
+    particles_.resize(n_, sigma_.count());
+  forBlocks(n_, [&](Eigen::Index b, Eigen::Index e) {
+    sampleRows(S, x_.data() + b, L_.data() + b, n_, particles_.data() + b, n_, e - b);
   });
+  sampled_ = true;
 }
 
-void RoukfFilter::meanAndBasis(const Eigen::MatrixXd& particles) {
-  const Eigen::MatrixXd coeff = meanAndBasisWeights(sigma_);
-  std::vector<double*> out{x_.data()};
-  for (int k = 0; k < p_; ++k) out.push_back(L_.col(k).data());
-  combineColumns(particles, coeff, out, n_, true);
+// One pass over the propagated particles, block by block: x⁻ and L, x⁺ = x⁻ + L c (the rows
+// `first` on, none without data), and the next step's particles x⁺ + L S(:, i) in place
+// of the propagated ones. The particles are read once and written once, x⁺ and L written
+// once; everything else stays in L1/L2.
+void RoukfFilter::update(const Eigen::VectorXd& c) {
+  const std::vector<Terms> mean_basis = nonZeroTerms(meanAndBasisWeights(sigma_));
+  std::vector<Terms> S;
+  const bool resample = samplingTerms(Uinv_, sigma_, S);  // otherwise the next step reports it
+  const Eigen::Index first =
+      c.size() == 0 ? n_ : (options_.correct_parameters_only ? n_ - p_ : 0);
+  double* particles = particles_.data();
+  forBlocks(n_, [&](Eigen::Index b, Eigen::Index e) {
+    double* x = x_.data() + b;
+    double* L = L_.data() + b;
+    combine(mean_basis, particles + b, n_, x, L, n_, e - b);
+    for (Eigen::Index j = std::max(b, first); j < e; ++j) {
+      double s = x[j - b];
+      for (int k = 0; k < p_; ++k) s += L[k * n_ + j - b] * c[k];
+      x[j - b] = s;
+    }
+    if (resample) sampleRows(S, x, L, n_, particles + b, n_, e - b);
+  });
+  sampled_ = resample;
 }
 
-void RoukfFilter::correct(const Eigen::MatrixXd& Z, double time) {
+Eigen::VectorXd RoukfFilter::analyse(const Eigen::MatrixXd& Z, double time) {
   const Eigen::Index m = Z.rows();
   Eigen::MatrixXd zHL(m, p_ + 1);  // [z̄, HL]
-  std::vector<double*> out;
-  for (int k = 0; k <= p_; ++k) out.push_back(zHL.col(k).data());
-  combineColumns(Z, meanAndBasisWeights(sigma_), out, m, false);
+  const std::vector<Terms> mean_basis = nonZeroTerms(meanAndBasisWeights(sigma_));
+  forBlocks(m, [&](Eigen::Index b, Eigen::Index e) {
+    combine(mean_basis, Z.data() + b, m, zHL.data() + b, zHL.data() + m + b, m, e - b);
+  });
 
   const auto weight = model_->weight(time);
   if (!weight || weight->size() != static_cast<std::size_t>(m))
@@ -227,16 +293,8 @@ void RoukfFilter::correct(const Eigen::MatrixXd& Z, double time) {
     throw Error(fmt::format("ROUKF: U is not positive definite at t = {} s (non-finite "
                             "observations?)",
                             time));
-  const Eigen::VectorXd c = llt.solve(bvec);
   Uinv_ = llt.solve(Eigen::MatrixXd::Identity(p_, p_));
-  const Eigen::Index first = options_.correct_parameters_only ? n_ - p_ : 0;
-  forRows(n_ - first, [&](Eigen::Index b, Eigen::Index e) {
-    for (Eigen::Index j = first + b; j < first + e; ++j) {
-      double s = x_[j];
-      for (int k = 0; k < p_; ++k) s += L_(j, k) * c[k];
-      x_[j] = s;
-    }
-  });
+  return llt.solve(bvec);
 }
 
 void RoukfFilter::record(bool analysed) {
@@ -248,7 +306,8 @@ void RoukfFilter::step(double time) {
     throw InvalidInput("ROUKF", fmt::format("step to t = {} s, not after the current {} s", time,
                                             time_));
   auto start = Clock::now();
-  sample(particles_);
+  if (!sampled_) sample();  // the first step, or after readCheckpoint() or a failed step
+  sampled_ = false;         // propagation overwrites them
   const bool has_data = model_->hasData(time);
   if (has_data) {
     const auto m = static_cast<Eigen::Index>(model_->observationSize(time));
@@ -262,14 +321,15 @@ void RoukfFilter::step(double time) {
   summary_.model_seconds += secondsSince(start);
 
   start = Clock::now();
-  meanAndBasis(particles_);
-  time_ = time;
+  Eigen::VectorXd c;  // x⁺ = x⁻ + L c; empty: no correction
   if (has_data) {
-    correct(observations_, time);
+    c = analyse(observations_, time);
     ++summary_.analyses;
   } else {
     Uinv_.setIdentity();
   }
+  time_ = time;
+  update(c);
   if (!theta().allFinite())
     throw Error(fmt::format("ROUKF: θ became non-finite at t = {} s (the model diverged?)", time));
   ++summary_.steps;

@@ -97,9 +97,12 @@ class RoukfFilter {
   void readCheckpoint(const std::filesystem::path& file);
 
  private:
-  void sample(Eigen::MatrixXd& particles) const;
-  void meanAndBasis(const Eigen::MatrixXd& particles);
-  void correct(const Eigen::MatrixXd& observations, double time);
+  // particles_ = x⁺ + L S from the stored (x⁺, L, U⁻¹).
+  void sample();
+  // U⁻¹ from the observations of the particles; returns c with x⁺ = x⁻ + L c.
+  Eigen::VectorXd analyse(const Eigen::MatrixXd& observations, double time);
+  // x⁻, L, x⁺ = x⁻ + L c (c empty: no data) and the next particles, in one pass.
+  void update(const Eigen::VectorXd& c);
   void record(bool analysed);
 
   std::unique_ptr<Model> model_;
@@ -114,8 +117,11 @@ class RoukfFilter {
   Eigen::MatrixXd Uinv_;  // p × p
   std::vector<RoukfRecord> history_;
   RoukfSummary summary_;
-  // Scratch kept between steps: (p + 1) · n doubles are worth not re-faulting every step.
+  // Kept between steps: (p + 1) · n doubles are worth not re-faulting every step. After a
+  // step the particles are already resampled from (x⁺, L, U⁻¹) for the next one (sampled_);
+  // a restart resamples them with the same arithmetic, so it stays bit-identical.
   Eigen::MatrixXd particles_, observations_;
+  bool sampled_ = false;
 };
 
 }  // namespace arteria::assimilation

@@ -97,6 +97,7 @@ void RoukfFilter::readCheckpoint(const std::filesystem::path& file) {
   summary_.steps = static_cast<int>(h5.attributeDouble("steps"));
   summary_.analyses = static_cast<int>(h5.attributeDouble("analyses"));
   history_ = std::move(history);
+  sampled_ = false;  // the next step samples from what was read
 }
 
 }  // namespace arteria::assimilation

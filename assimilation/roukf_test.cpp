@@ -3,11 +3,14 @@
 // covariance-form Kalman filter on the augmented state, with dense n × n matrices.
 #include "assimilation/roukf.hpp"
 
+#include "assimilation/test_support.hpp"
 #include "core/error.hpp"
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <cmath>
+#include <filesystem>
 
 namespace arteria::assimilation {
 namespace {
@@ -249,6 +252,79 @@ TEST(Roukf, RejectsABadPrior) {
   EXPECT_FALSE(t.isValid(2, &why));
   EXPECT_NE(why.find("initial"), std::string::npos);
   EXPECT_THROW(DiagonalWeight(Eigen::Vector2d(1.0, 0.0)), InvalidInput);
+}
+
+
+// A state long enough (20 000 entries, many blocks of the filter's row-parallel pass) for the
+// filter algebra to run on several threads: a damped ring, each entry driven by one θ_k,
+// observed at every 50th entry.
+class RingModel final : public Model {
+ public:
+  static constexpr int kLength = 20000, kParameters = 4;
+  RingModel() : x_(Eigen::VectorXd::Zero(kLength + kParameters)) {}
+  std::size_t stateSize() const override { return x_.size(); }
+  std::size_t parameterCount() const override { return kParameters; }
+  double time() const override { return k_ * 0.1; }
+  void getState(std::span<double> x) const override { std::copy_n(x_.data(), x_.size(), x.data()); }
+  void setState(std::span<const double> x, double t) override {
+    std::copy(x.begin(), x.end(), x_.data());
+    k_ = std::lround(t / 0.1);
+  }
+  void advanceTo(double t) override {
+    for (; k_ < std::lround(t / 0.1); ++k_) {
+      Eigen::VectorXd next(kLength);
+      for (int i = 0; i < kLength; ++i)
+        next[i] = 0.8 * x_[i] + 0.1 * x_[(i + 1) % kLength] +
+                  0.1 * std::sin(x_[kLength + i % kParameters] + 0.01 * i);
+      x_.head(kLength) = next;
+    }
+  }
+  std::size_t observationSize(double) const override { return kLength / 50; }
+  void observe(std::span<double> z) const override {
+    for (std::size_t j = 0; j < z.size(); ++j) z[j] = x_[static_cast<Eigen::Index>(50 * j)];
+  }
+  bool hasData(double t) const override { return std::lround(t / 0.1) % 4 != 0; }
+  void data(double, std::span<double> y) const override { std::fill(y.begin(), y.end(), 0.07); }
+  std::shared_ptr<const ObservationWeight> weight(double) const override {
+    return DiagonalWeight::fromVariance(kLength / 50, 0.01);
+  }
+
+ private:
+  Eigen::VectorXd x_;
+  long k_ = 0;
+};
+
+// The filter's algebra is row-parallel in fixed blocks: the same estimate at 1, 2 and 3
+// threads, and a run restarted from a checkpoint (which resamples the particles instead of
+// taking them from the previous step's fused pass) ends on the same bits.
+TEST(Roukf, LongStateIsBitIdenticalAtAnyThreadCountAndAfterARestart) {
+  const ModelFactory factory = [] { return std::make_unique<RingModel>(); };
+  const int steps = 12, stop = 5;
+  auto run = [&](int threads, int from, int to, const std::filesystem::path& in,
+                 const std::filesystem::path& out) {
+    tbb::task_arena arena(threads);
+    Eigen::MatrixXd result;
+    arena.execute([&] {
+      SerialEnsemble ensemble(factory);
+      RoukfFilter filter(factory, ensemble);
+      if (!in.empty()) filter.readCheckpoint(in);
+      for (int k = from; k <= to; ++k) filter.step(k * 0.1);
+      if (!out.empty()) filter.writeCheckpoint(out);
+      const Eigen::Index n = filter.state().size(), p = RingModel::kParameters;
+      result = Eigen::MatrixXd::Zero(n + p, 1 + p);  // [x⁺, L] over [U⁻¹, 0]
+      result.topRows(n) << filter.state(), filter.reducedBasis();
+      result.bottomLeftCorner(p, p) = filter.reducedCovariance();
+    });
+    return result;
+  };
+  const Eigen::MatrixXd one = run(1, 1, steps, {}, {});
+  EXPECT_GT((one.col(0).tail(RingModel::kParameters)).cwiseAbs().maxCoeff(), 1e-3);
+  for (int threads : {2, 3})
+    EXPECT_TRUE(test_support::sameBits(one, run(threads, 1, steps, {}, {}))) << threads;
+  const auto file = std::filesystem::temp_directory_path() / "arteria_roukf_ring_restart.h5";
+  run(2, 1, stop, {}, file);
+  EXPECT_TRUE(test_support::sameBits(one, run(2, stop + 1, steps, file, {})));
+  std::filesystem::remove(file);
 }
 
 }  // namespace
