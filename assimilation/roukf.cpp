@@ -111,13 +111,48 @@ __attribute__((target("avx"))) void weightedSumAvx(const Terms& terms, const dou
   weightedSumRows(terms, start, in, ld_in, out, j, rows);
 }
 
+// The same with AVX-512, 32 rows in four 8-lane registers. (Written out with intrinsics like
+// the AVX one: one template over GCC's generic vector types, inlined into target-specific
+// functions, compiled to wrong code with GCC 12.)
+__attribute__((target("avx512f"))) void weightedSumAvx512(const Terms& terms, const double* start,
+                                                         const double* in, Eigen::Index ld_in,
+                                                         double* out, Eigen::Index rows) {
+  constexpr int kWide = 32;
+  const std::size_t count = terms.coeff.size();
+  Eigen::Index j = 0;
+  for (; j + kWide <= rows; j += kWide) {
+    __m512d a0 = _mm512_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
+    if (start) {
+      a0 = _mm512_loadu_pd(start + j);
+      a1 = _mm512_loadu_pd(start + j + 8);
+      a2 = _mm512_loadu_pd(start + j + 16);
+      a3 = _mm512_loadu_pd(start + j + 24);
+    }
+    for (std::size_t t = 0; t < count; ++t) {
+      const __m512d w = _mm512_set1_pd(terms.coeff[t]);
+      const double* x = in + terms.input[t] * ld_in + j;
+      a0 = _mm512_add_pd(a0, _mm512_mul_pd(w, _mm512_loadu_pd(x)));
+      a1 = _mm512_add_pd(a1, _mm512_mul_pd(w, _mm512_loadu_pd(x + 8)));
+      a2 = _mm512_add_pd(a2, _mm512_mul_pd(w, _mm512_loadu_pd(x + 16)));
+      a3 = _mm512_add_pd(a3, _mm512_mul_pd(w, _mm512_loadu_pd(x + 24)));
+    }
+    _mm512_storeu_pd(out + j, a0);
+    _mm512_storeu_pd(out + j + 8, a1);
+    _mm512_storeu_pd(out + j + 16, a2);
+    _mm512_storeu_pd(out + j + 24, a3);
+  }
+  weightedSumAvx(terms, start ? start + j : nullptr, in + j, ld_in, out + j, rows - j);
+}
+
+const bool kHaveAvx512 = __builtin_cpu_supports("avx512f");
 const bool kHaveAvx = __builtin_cpu_supports("avx");
 
 // out = start + Σ_t coeff_t · in(:, t) over `rows` rows (start null: 0), the terms in order.
 // Without AVX (CPUs before 2011) the scalar loop, slower but the same bits.
 void weightedSum(const Terms& terms, const double* start, const double* in, Eigen::Index ld_in,
                  double* out, Eigen::Index rows) {
-  if (kHaveAvx) weightedSumAvx(terms, start, in, ld_in, out, rows);
+  if (kHaveAvx512) weightedSumAvx512(terms, start, in, ld_in, out, rows);
+  else if (kHaveAvx) weightedSumAvx(terms, start, in, ld_in, out, rows);
   else weightedSumRows(terms, start, in, ld_in, out, 0, rows);
 }
 
