@@ -8,6 +8,7 @@
 
 #include <immintrin.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <vector>
@@ -147,7 +148,8 @@ __attribute__((target("avx512f"))) void weightedSumAvx512(const Terms& terms, co
 const bool kHaveAvx512 = __builtin_cpu_supports("avx512f");
 const bool kHaveAvx = __builtin_cpu_supports("avx");
 
-// out = start + Σ_t coeff_t · in(:, t) over `rows` rows (start null: 0), the terms in order.
+// out = start + Σ_t coeff_t · in(:, t) over `rows` rows (start null: 0), the terms in order;
+// out may be start (each chunk of start is read before that chunk of out is written).
 // Without AVX (CPUs before 2011) the scalar loop, slower but the same bits.
 void weightedSum(const Terms& terms, const double* start, const double* in, Eigen::Index ld_in,
                  double* out, Eigen::Index rows) {
@@ -275,16 +277,18 @@ void RoukfFilter::update(const Eigen::VectorXd& c) {
   const bool resample = samplingTerms(Uinv_, sigma_, S);  // otherwise the next step reports it
   const Eigen::Index first =
       c.size() == 0 ? n_ : (options_.correct_parameters_only ? n_ - p_ : 0);
+  Terms correction;  // x⁺ = x⁻ + Σ_k c_k L(:, k), every k (zeros too), in order
+  for (Eigen::Index k = 0; k < c.size(); ++k) {
+    correction.input.push_back(k);
+    correction.coeff.push_back(c[k]);
+  }
   double* particles = particles_.data();
   forBlocks(n_, [&](Eigen::Index b, Eigen::Index e) {
     double* x = x_.data() + b;
     double* L = L_.data() + b;
     combine(mean_basis, particles + b, n_, x, L, n_, e - b);
-    for (Eigen::Index j = std::max(b, first); j < e; ++j) {
-      double s = x[j - b];
-      for (int k = 0; k < p_; ++k) s += L[k * n_ + j - b] * c[k];
-      x[j - b] = s;
-    }
+    const Eigen::Index from = std::clamp(first, b, e) - b;
+    weightedSum(correction, x + from, L + from, n_, x + from, e - b - from);
     if (resample) sampleRows(S, x, L, n_, particles + b, n_, e - b);
   });
   sampled_ = resample;
