@@ -1,7 +1,8 @@
 #!/bin/bash
 # Benchmark of distance/ beside its peers, in one run: point queries near 50k- and
 # 500k-triangle surfaces (own BVH vs CGAL's AABB tree), 256^3 distance volumes full and
-# narrow band +-5 mm (vs OpenVDB's meshToLevelSet at the same band), exact EDT of a 256^3
+# narrow band +-5 mm (vs OpenVDB's meshToLevelSet at the same band, both timed from the
+# triangles: our field's build is included; best of two, alternating), exact EDT of a 256^3
 # label image (vs scipy.ndimage.distance_transform_edt). Prints a table with ratios.
 #
 #   bench/sdf.sh [BUILD_DIR]      (default: build; needs the sdf_bench target built)
@@ -57,9 +58,10 @@ row("queries/s 500k, pseudonormal sign", q("qps_500k_pseudonormal"), q("qps_500k
 row("queries/s 500k, winding-number sign", q("qps_500k_winding"), q("qps_500k_cgal_unsigned"), "CGAL AABB (unsigned)", "M/s", True)
 row("queries/s 500k, unsigned", q("qps_500k_unsigned"), q("qps_500k_cgal_unsigned"), "CGAL AABB (unsigned)", "M/s", True)
 row("BVH build 50k / 500k", v["build_50k_s"], None, "", f"s / {v['build_500k_s']:.3g} s", False)
-row("volume 256^3 band +-5 mm (winding)", v["volume_band_s"], v["openvdb_band_s"], "OpenVDB meshToLevelSet", "s", False)
-row("volume 256^3 band +-5 mm (pseudonormal)", v["volume_band_pseudonormal_s"], v["openvdb_band_s"], "OpenVDB meshToLevelSet", "s", False)
-row("volume 256^3 band +-5 mm, open tube", v["volume_band_tube_s"], None, "", "s", False)
+row("volume 256^3 band +-5 mm (winding), mesh to volume", v["volume_band_s"], v["openvdb_band_s"], "OpenVDB meshToLevelSet", "s", False)
+row("volume 256^3 band +-5 mm (pseudonormal), mesh to volume", v["volume_band_pseudonormal_s"], v["openvdb_band_s"], "OpenVDB meshToLevelSet", "s", False)
+row("  of which building the field (winding)", v["volume_band_build_s"], None, "", "s", False)
+row("volume 256^3 band +-5 mm, open tube, mesh to volume", v["volume_band_tube_s"], None, "", "s", False)
 row("volume 256^3 full (winding)", v["volume_full_s"], None, "", "s", False)
 row("EDT 256^3 unsigned", v["edt_unsigned_s"], v["scipy_edt_unsigned_s"], "scipy", "s", False)
 row("EDT 256^3 signed (two transforms)", v["edt_signed_s"], v["scipy_edt_signed_s"], "scipy", "s", False)

@@ -18,6 +18,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <set>
 #include <string>
@@ -160,23 +161,10 @@ int main(int argc, char** argv) {
   DistanceVolumeSummary summary;
   DistanceVolumeOptions narrow;
   narrow.band_mm = 5.0;
-  if (run("band")) {
-    print("volume_band_s",
-          seconds([&] { band = signedDistanceVolume(field, grid, narrow, &summary); }));
-    print("volume_band_exact_voxels", summary.exact_voxels);
-    {
-      SignedDistanceOptions po;
-      po.sign = SignRule::Pseudonormal;
-      const SignedDistanceField pseudo(torus50k, po);
-      print("volume_band_pseudonormal_s",
-            seconds([&] { signedDistanceVolume(pseudo, grid, narrow); }));
-      const SignedDistanceField tube_field(tube50k);
-      print("volume_band_tube_s", seconds([&] { signedDistanceVolume(tube_field, grid, narrow); }));
-    }
-  }
-
-  if (!run("band") && !run("full")) return 0;
-  // OpenVDB at the same band: voxel centres on the same lattice.
+  // The band volumes against OpenVDB at equal work: both start from the triangles, so ours
+  // include building the field (topology, pseudonormals, tree), as meshToLevelSet includes its
+  // own set-up. OpenVDB's half width is the same band in voxels (5 mm / voxel, inside and
+  // outside). Alternating, best of two of each: the machine is shared.
   openvdb::initialize();
   std::vector<openvdb::Vec3s> vdb_points;
   std::vector<openvdb::Vec3I> vdb_triangles;
@@ -185,12 +173,42 @@ int main(int argc, char** argv) {
   auto xform = openvdb::math::Transform::createLinearTransform(voxel);
   xform->postTranslate(openvdb::Vec3d(grid.origin.x(), grid.origin.y(), grid.origin.z()));
   openvdb::FloatGrid::Ptr vdb;
-  print("openvdb_band_s", seconds([&] {
-          vdb = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
-              *xform, vdb_points, vdb_triangles, static_cast<float>(5.0 / voxel));
-        }));
-  print("openvdb_active_voxels", static_cast<double>(vdb->activeVoxelCount()));
+  auto openvdbBand = [&] {
+    return seconds([&] {
+      vdb = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
+          *xform, vdb_points, vdb_triangles, static_cast<float>(narrow.band_mm / voxel));
+    });
+  };
+  auto ownBand = [&](const TriangleMesh& mesh, SignRule rule, ImageF& out, double* build_s) {
+    SignedDistanceOptions o;
+    o.sign = rule;
+    std::unique_ptr<SignedDistanceField> f;
+    const auto t0 = std::chrono::steady_clock::now();
+    *build_s = seconds([&] { f = std::make_unique<SignedDistanceField>(mesh, o); });
+    out = signedDistanceVolume(*f, grid, narrow, &summary);
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  if (run("band")) {
+    double winding = INFINITY, pseudonormal = INFINITY, vdb_s = INFINITY, build = 0;
+    ImageF scratch;
+    for (int repeat = 0; repeat < 2; ++repeat) {
+      winding = std::min(winding, ownBand(torus50k, SignRule::Auto, band, &build));
+      vdb_s = std::min(vdb_s, openvdbBand());
+      pseudonormal =
+          std::min(pseudonormal, ownBand(torus50k, SignRule::Pseudonormal, scratch, &build));
+    }
+    print("volume_band_s", winding);
+    print("volume_band_build_s", build);
+    print("volume_band_pseudonormal_s", pseudonormal);
+    print("openvdb_band_s", vdb_s);
+    ownBand(torus50k, SignRule::Auto, band, &build);
+    print("volume_band_exact_voxels", summary.exact_voxels);
+    print("volume_band_tube_s", ownBand(tube50k, SignRule::Auto, scratch, &build));
+  }
+
   if (!run("full")) return 0;
+  if (!vdb) openvdbBand();
+  print("openvdb_active_voxels", static_cast<double>(vdb->activeVoxelCount()));
   print("volume_full_s", seconds([&] { full = signedDistanceVolume(field, grid); }));
   // OpenVDB's error against the exact distances, over voxels well inside the band.
   double worst = 0, sum = 0;

@@ -9,6 +9,10 @@ add_library(arteria_distance
   label_distance.cpp
   surface_distance.cpp)
 target_link_libraries(arteria_distance PUBLIC arteria_core PRIVATE CGAL::CGAL TBB::tbb)
+# Lets GCC keep the SIMD lanes' square roots and comparisons in vector instructions (it
+# otherwise splits them lane by lane to set errno and to keep the exception flags of quiet
+# comparisons). Neither changes a result: no rounding or reassociation is involved.
+target_compile_options(arteria_distance PRIVATE -fno-math-errno -fno-trapping-math)
 
 arteria_add_tests(arteria_distance
   mesh_distance_test.cpp

@@ -23,36 +23,55 @@ struct BlockCounts {
   std::size_t exact = 0, clamped = 0;
 };
 
-// What a block hands to the next one along its row (blocks of a row are filled in order, so
-// this is deterministic). For the winding-number rule a sign is carried between two points
-// when their distance is below the surface-free radius known around either of them: the
-// segment then cannot cross the surface.
-struct Carry {
+// A point whose sign is known, with the radius of a ball around it free of surface. Where the
+// sign is constant off the surface (the winding number of a closed surface; the pseudonormal
+// sign of a closed, consistently oriented one) it passes between two such points when their
+// balls cover the segment joining them: |p - q| < clear_p + clear_q.
+struct SignedPoint {
   bool valid = false;
   Vec3 point = Vec3::Zero();
-  double clear = 0;  // no surface within this radius of `point`
+  double clear = 0;
   bool negative = false;
-  int hint = -1;  // a nearby triangle, for the pseudonormal rule's unbounded queries
 };
 
-bool carried(const Carry& c, const Vec3& p, double clear) {
-  return c.valid && (p - c.point).norm() < std::max(c.clear, clear);
+// `margin` covers the rounding of the positions; the relative one that of the distances.
+bool passes(const SignedPoint& from, const Vec3& p, double clear, double margin) {
+  return from.valid && (p - from.point).norm() * (1 + 1e-9) + margin < from.clear + clear;
 }
 
-// Leaf lists of fillBlock, kept between blocks to save allocations.
-struct Scratch {
-  std::vector<int> leaves;
-  std::array<std::vector<SignedDistanceField::Impl::NearLeaf>, 8> sub_leaves;
+// What a block hands the next one along its row (the blocks of a row are filled in order, so
+// this is deterministic).
+struct RowState {
+  SignedPoint last;                                // a signed point of the previous block
+  std::array<SignedPoint, kBlock * kBlock> face;   // its voxels at i = hi - 1, by (j, k)
+  int hint = -1;                                   // a nearby triangle (cell), for tree queries
 };
 
-// Fills one block; voxel queries are hinted with the previous voxel's closest triangle (a
-// tight bound, so little of the tree is visited; the hint does not change the answer).
+// A point with no surface within `clear` mm: the centre of a superblock of blocks.
+struct ClearBall {
+  Vec3 centre = Vec3::Zero();
+  double clear = -INFINITY;
+};
+
+// Per-task buffers, kept between blocks to save allocations.
+struct Scratch {
+  std::vector<int> leaves, candidates, near;
+  SignedDistanceField::Impl::CandidateBounds bounds;
+  std::array<double, kBlock * kBlock * kBlock> squared;
+  std::array<int, kBlock * kBlock * kBlock> packed;  // closest packed triangle, -1: beyond reach
+  std::array<SignedPoint, kBlock * kBlock * kBlock> sign;
+};
+
 BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g, const Mat3& m,
-                      double band, const std::array<int, 3>& lo, const std::array<int, 3>& hi,
-                      Carry& carry, Scratch& scratch, ImageF& out) {
+                      double band, bool carry_signs, const ClearBall& far,
+                      const std::array<int, 3>& lo,
+                      const std::array<int, 3>& hi, RowState& row, Scratch& scratch,
+                      ImageF& out) {
   BlockCounts counts;
   const bool narrow = std::isfinite(band);
   const bool winding = f.rule == SignRule::WindingNumber;
+  const bool pseudonormal = f.rule == SignRule::Pseudonormal;
+  auto position = [&](int i, int j, int k) -> Vec3 { return g.origin + m * Vec3(i, j, k); };
   const Vec3 centre_index(0.5 * (lo[0] + hi[0] - 1), 0.5 * (lo[1] + hi[1] - 1),
                           0.5 * (lo[2] + hi[2] - 1));
   const Vec3 centre = g.origin + m * centre_index;
@@ -60,28 +79,43 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
       0.5 * (m * Vec3(hi[0] - lo[0] - 1, hi[1] - lo[1] - 1, hi[2] - lo[2] - 1)).norm();
   const std::size_t voxels =
       static_cast<std::size_t>(hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
+  // Margins: relative for the distances, absolute (1e-12 of the coordinates) for the rounding
+  // of voxel and centre positions; both far above either.
+  const double position_margin =
+      1e-12 * (centre.lpNorm<Eigen::Infinity>() + g.origin.lpNorm<Eigen::Infinity>());
 
-  // Known surface-free radius around the centre: its exact distance, or band + half_diagonal
-  // when farther (then the whole block is beyond the band).
-  double centre_clear;
-  {
+  // Known surface-free radius around the centre: its exact distance, or a lower bound of at
+  // least band + half_diagonal when farther (then the whole block is beyond the band). Far from
+  // the surface the bound of the enclosing superblock suffices (distances are 1-Lipschitz).
+  double centre_clear =
+      far.clear - (centre - far.centre).norm() * (1 + 1e-9) - position_margin;
+  int centre_packed = -1;
+  if (!(narrow && centre_clear >= band + half_diagonal)) {
     const double bound = narrow ? band + half_diagonal : INFINITY;
-    const ClosestHit hit = f.closest(centre, bound * bound, carry.hint);
+    const ClosestHit hit = f.closest(centre, bound * bound, row.hint);
     centre_clear = hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : bound;
-    if (hit.triangle >= 0) carry.hint = hit.triangle;
+    if (hit.triangle >= 0) row.hint = hit.triangle, centre_packed = f.packed_index[hit.triangle];
   }
-  // Sign at the centre when the block holds no surface (exact for the winding rule).
+  // Sign at the centre, for voxels of a block without surface (exact for the winding rule).
+  int centre_sign = -1;  // 1: negative, once known
   auto centreNegative = [&] {
-    bool negative = false;
-    if (winding) {
-      negative = carried(carry, centre, centre_clear) ? carry.negative : f.insideByWinding(centre);
-      carry = {true, centre, centre_clear, negative, carry.hint};
-    } else if (f.rule == SignRule::Pseudonormal) {
-      const ClosestHit hit = f.closest(centre, INFINITY, carry.hint);
-      carry.hint = hit.triangle;
-      negative = f.negative(centre, hit);
+    if (centre_sign < 0) {
+      bool negative = false;
+      if (carry_signs && passes(row.last, centre, centre_clear, position_margin)) {
+        negative = row.last.negative;
+      } else if (winding) {
+        negative = f.insideByWinding(centre);
+      } else if (pseudonormal) {
+        const ClosestHit hit = f.closest(centre, INFINITY, row.hint);
+        row.hint = hit.triangle;
+        negative = f.negative(centre, hit);
+      }
+      centre_sign = negative;
     }
-    return negative;
+    return centre_sign == 1;
+  };
+  auto handOn = [&] {
+    if (carry_signs && centre_sign >= 0) row.last = {true, centre, centre_clear, centre_sign == 1};
   };
   if (narrow && centre_clear >= band + half_diagonal) {
     const float value = static_cast<float>(centreNegative() ? -band : band);
@@ -89,100 +123,131 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
       for (int j = lo[1]; j < hi[1]; ++j)
         for (int i = lo[0]; i < hi[0]; ++i) out.at(i, j, k) = value;
     counts.clamped = voxels;
+    for (SignedPoint& s : row.face) s.valid = false;
+    handOn();
     return counts;
   }
-  // Every voxel is within centre_clear + half_diagonal of the surface, and needs its closest
-  // triangle only up to `reach` (the band, when its bounded query does not need farther ones):
-  // only leaves within reach + half_diagonal of the centre can hold it. Gathered once, they
-  // replace a descent of the tree per voxel; when they are many (far from the surface without
-  // a band) the descent is cheaper. Either way the answer is the same.
+
+  // Distances. Every voxel is within centre_clear + half_diagonal of the surface, and needs
+  // its closest triangle only up to `reach` (the band, when its bounded query does not need
+  // farther ones): only triangles within reach + half_diagonal of the centre can be it.
   // Pseudonormal rule: a block holding surface needs every voxel's own sign, beyond the band too.
-  const bool bounded = narrow && (f.rule != SignRule::Pseudonormal || centre_clear > half_diagonal);
+  const bool bounded = narrow && (!pseudonormal || centre_clear > half_diagonal);
   const double reach =
       bounded ? std::min(band, centre_clear + half_diagonal) : centre_clear + half_diagonal;
+  const double max_squared = bounded ? band * band : INFINITY;
+  auto local = [&](int i, int j, int k) {
+    return ((k - lo[2]) * kBlock + (j - lo[1])) * kBlock + (i - lo[0]);
+  };
+  // Gathered once per block, they replace a descent of the tree per voxel; when they are many
+  // (far from the surface without a band) the descent is cheaper. Either way the answer is the
+  // same.
   constexpr std::size_t kMaxGathered = 96;
   std::vector<int>& leaves = scratch.leaves;
-  // Margins: relative for the distances, absolute (1e-12 of the coordinates) for the rounding
-  // of voxel and centre positions; both far above either.
-  const double position_margin =
-      1e-12 * (centre.lpNorm<Eigen::Infinity>() + g.origin.lpNorm<Eigen::Infinity>());
   f.gatherLeaves(centre, (reach + half_diagonal) * (1 + 1e-9) + position_margin, leaves);
-  const bool gathered = leaves.size() <= kMaxGathered;
-  // Each 2^3 sub-block searches only the gathered leaves within its own reach (the same
-  // argument one level down: its voxels are within half_diagonal - sub_half_diagonal... of
-  // the block centre's bound), about a third of the block's near the band's edge.
-  auto& sub_leaves = scratch.sub_leaves;
-  std::array<bool, 8> sub_ready{};
-  std::array<double, 8> sub_slack{};
-  auto closest = [&](int i, int j, int k, const Vec3& p, double max_squared, int h) {
-    if (!gathered) return f.closest(p, max_squared, h);
-    const int si = (i - lo[0]) >> 1, sj = (j - lo[1]) >> 1, sk = (k - lo[2]) >> 1;
-    const int s = (sk * 2 + sj) * 2 + si;
-    if (!sub_ready[s]) {
-      const std::array<int, 3> slo{lo[0] + 2 * si, lo[1] + 2 * sj, lo[2] + 2 * sk};
-      const std::array<int, 3> shi{std::min(hi[0], slo[0] + 2), std::min(hi[1], slo[1] + 2),
-                                   std::min(hi[2], slo[2] + 2)};
-      const Vec3 sub_centre =
-          g.origin + m * Vec3(0.5 * (slo[0] + shi[0] - 1), 0.5 * (slo[1] + shi[1] - 1),
-                              0.5 * (slo[2] + shi[2] - 1));
-      const double sub_half =
-          0.5 * (m * Vec3(shi[0] - slo[0] - 1, shi[1] - slo[1] - 1, shi[2] - slo[2] - 1)).norm();
-      // Every voxel of the sub-block is within centre_clear + |sub_centre - centre| + sub_half
-      // of the surface.
-      const double upper = centre_clear + (sub_centre - centre).norm() + sub_half;
-      const double sub_reach = bounded ? std::min(band, upper) : upper;
-      f.filterLeaves(sub_centre, (sub_reach + sub_half) * (1 + 1e-9) + position_margin, leaves,
-                     sub_leaves[s]);
-      sub_slack[s] = sub_half * (1 + 1e-9) + position_margin;
-      sub_ready[s] = true;
+  if (leaves.size() <= kMaxGathered && centre_packed >= 0) {
+    // The block's candidate triangles: within reach + half_diagonal of the centre by their
+    // bounding cylinders.
+    std::vector<int>& candidates = scratch.candidates;
+    candidates.clear();
+    {
+      const double radius = (reach + half_diagonal) * (1 + 1e-9) + position_margin;
+      const double scale = centre.lpNorm<Eigen::Infinity>();
+      for (const int leaf : leaves) {
+        const BvhNode& n = f.node(leaf);
+        for (int t = n.first; t < n.first + n.count; ++t)
+          if (cylinderDistanceSquared(f.packed_bound[t], centre, scale) <= radius * radius)
+            candidates.push_back(t);
+      }
     }
-    return f.closestAmongNear(p, sub_leaves[s], sub_slack[s], max_squared, h);
-  };
+    scratch.bounds.assign(f, candidates);
+    // Sub-blocks of 2^3 voxels, one per SIMD lane (lanes beyond the grid repeat a voxel). A
+    // sub-block keeps the candidates within ub + r of its centre, ub bounding its voxels'
+    // distances (to the centre's closest triangle, and the reach), r its radius: every triangle
+    // that can be a voxel's closest, so the lanes' answers are closest()'s.
+    using Impl = SignedDistanceField::Impl;
+    constexpr int kLanes = Impl::kLanes;
+    for (int k0 = lo[2]; k0 < hi[2]; k0 += 2)
+      for (int j0 = lo[1]; j0 < hi[1]; j0 += 2)
+        for (int i0 = lo[0]; i0 < hi[0]; i0 += 2) {
+          std::array<Vec3, kLanes> p;
+          std::array<int, kLanes> voxel;
+          Vec3 sub_centre = Vec3::Zero();
+          for (int l = 0; l < kLanes; ++l) {
+            const int i = i0 + (l & 1), j = j0 + ((l >> 1) & 1), k = k0 + (l >> 2);
+            const bool inside = i < hi[0] && j < hi[1] && k < hi[2];
+            voxel[l] = inside ? local(i, j, k) : -1;
+            p[l] = inside ? position(i, j, k) : position(i0, j0, k0);
+            sub_centre += p[l] / kLanes;
+          }
+          double radius = 0;
+          for (const Vec3& q : p) radius = std::max(radius, (q - sub_centre).norm());
+          Impl::LaneClosest best;
+          best.squared_distance.fill(INFINITY);
+          best.packed.fill(-1);
+          f.closestOfLanes(p, std::span<const int>(&centre_packed, 1), best);
+          double upper = 0;
+          for (int l = 0; l < kLanes; ++l) {
+            upper = std::max(upper, std::min(std::sqrt(best.squared_distance[l]), reach));
+            if (best.squared_distance[l] > max_squared)
+              best.squared_distance[l] = max_squared, best.packed[l] = -1;
+          }
+          scratch.bounds.near(sub_centre, (upper + radius) * (1 + 1e-9) + position_margin,
+                              scratch.near);
+          f.closestOfLanes(p, scratch.near, best);
+          for (int l = 0; l < kLanes; ++l)
+            if (voxel[l] >= 0) {
+              scratch.squared[voxel[l]] = best.squared_distance[l];
+              scratch.packed[voxel[l]] = best.packed[l];
+            }
+        }
+  } else {
+    for (int k = lo[2]; k < hi[2]; ++k)
+      for (int j = lo[1]; j < hi[1]; ++j)
+        for (int i = lo[0]; i < hi[0]; ++i) {
+          const ClosestHit hit = f.closest(position(i, j, k), max_squared, row.hint);
+          const int v = local(i, j, k);
+          scratch.squared[v] = hit.squared_distance;
+          scratch.packed[v] = hit.triangle >= 0 ? f.packed_index[hit.triangle] : -1;
+          if (hit.triangle >= 0) row.hint = hit.triangle;
+        }
+  }
+
+  // Signs. Winding rule: the centre's for a block within its surface-free ball, else passed on
+  // from a signed neighbour (the previous voxel along i, j or k, the previous block's last
+  // column or signed point) whose ball meets the voxel's, else evaluated. Pseudonormal rule:
+  // the closest feature's, or the centre's beyond the band.
   const bool block_sign = winding && centre_clear > half_diagonal;
-  const bool block_negative = block_sign && centreNegative();
-  if (!block_sign) carry.valid = false;
-  int hint = carry.hint;
-  int centre_sign = -1;          // pseudonormal rule: centre's sign once needed (1: negative)
-  Carry slice_start, row_start;  // first voxel of the previous slice / row, winding rule
   for (int k = lo[2]; k < hi[2]; ++k)
-    for (int j = lo[1]; j < hi[1]; ++j) {
-      Carry previous = j > lo[1] ? row_start : slice_start;
+    for (int j = lo[1]; j < hi[1]; ++j)
       for (int i = lo[0]; i < hi[0]; ++i) {
-        const Vec3 p = g.origin + m * Vec3(i, j, k);
-        double d;
+        const int v = local(i, j, k);
+        const Vec3 p = position(i, j, k);
+        const bool hit = scratch.packed[v] >= 0;
+        const double d = hit ? std::sqrt(scratch.squared[v]) : INFINITY;
+        const double clear = std::min(d, band);
         bool negative = false;
-        if (f.rule == SignRule::Pseudonormal) {
-          // In a block clear of the surface, voxels beyond the band take the centre's sign
-          // (as in far blocks), so a bounded query suffices.
-          const ClosestHit hit = closest(i, j, k, p, bounded ? band * band : INFINITY, hint);
-          if (hit.triangle >= 0) {
-            hint = hit.triangle;
-            d = std::sqrt(hit.squared_distance);
-            negative = f.negative(p, hit);
+        if (pseudonormal) {
+          negative = hit ? f.negative(p, f.hitOn(p, scratch.packed[v])) : centreNegative();
+        } else if (winding && d > 0) {
+          if (block_sign) {
+            negative = centreNegative();
           } else {
-            d = INFINITY;
-            if (centre_sign < 0) centre_sign = centreNegative();
-            negative = centre_sign == 1;
-          }
-        } else {
-          const ClosestHit hit = closest(i, j, k, p, bounded ? band * band : INFINITY, hint);
-          if (hit.triangle >= 0) hint = hit.triangle;
-          d = hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : INFINITY;
-          const double clear = std::min(d, band);
-          if (winding && d > 0) {
-            if (block_sign)
-              negative = block_negative;
-            else if (carried(previous, p, clear))
-              negative = previous.negative;
-            else
-              negative = f.insideByWinding(p);
-          }
-          previous = {true, p, clear, negative, -1};
-          if (i == lo[0]) {
-            row_start = previous;
-            if (j == lo[1]) slice_start = previous;
+            const SignedPoint* from[4] = {
+                i > lo[0] ? &scratch.sign[local(i - 1, j, k)]
+                          : &row.face[(k - lo[2]) * kBlock + (j - lo[1])],
+                j > lo[1] ? &scratch.sign[local(i, j - 1, k)] : nullptr,
+                k > lo[2] ? &scratch.sign[local(i, j, k - 1)] : nullptr, &row.last};
+            const SignedPoint* source = nullptr;
+            for (const SignedPoint* s : from)
+              if (s && passes(*s, p, clear, position_margin)) {
+                source = s;
+                break;
+              }
+            negative = source ? source->negative : f.insideByWinding(p);
           }
         }
+        scratch.sign[v] = {d > 0, p, clear, negative};
         if (d > band) {
           out.at(i, j, k) = static_cast<float>(negative ? -band : band);
           ++counts.clamped;
@@ -191,8 +256,19 @@ BlockCounts fillBlock(const SignedDistanceField::Impl& f, const ImageGeometry& g
           ++counts.exact;
         }
       }
-    }
-  carry.hint = hint;
+  if (carry_signs) {
+    // The last column goes on to the next block, and its voxel farthest from the surface (or
+    // the centre, if signed) as the point for the next block's centre.
+    const SignedPoint* farthest = nullptr;
+    for (int k = lo[2]; k < hi[2]; ++k)
+      for (int j = lo[1]; j < hi[1]; ++j) {
+        const SignedPoint& s = scratch.sign[local(hi[0] - 1, j, k)];
+        row.face[(k - lo[2]) * kBlock + (j - lo[1])] = s;
+        if (s.valid && (!farthest || s.clear > farthest->clear)) farthest = &s;
+      }
+    if (farthest) row.last = *farthest;
+    handOn();
+  }
   return counts;
 }
 
@@ -213,13 +289,47 @@ ImageF signedDistanceVolume(const SignedDistanceField& field, const ImageGeometr
   // One task per row of blocks, filled in order (the carry makes the row sequential). Rows of
   // several slabs share one parallel loop: a loop's end waits for its slowest row, and on a
   // shared machine a preempted thread makes every wait long.
+  const SignedDistanceField::Impl& f = field.impl();
+  // Far from the surface, one query per superblock of kSuper^3 blocks spares its blocks theirs:
+  // looking band + its diagonal far, it finds either no surface or a distance that bounds every
+  // block centre's from below.
+  constexpr int kSuper = 4;
+  std::array<int, 3> supers;
+  for (int a = 0; a < 3; ++a) supers[a] = (blocks[a] + kSuper - 1) / kSuper;
+  auto superblock = [&](int ib, int jb, int kb) {
+    return (static_cast<std::size_t>(kb / kSuper) * supers[1] + jb / kSuper) * supers[0] +
+           ib / kSuper;
+  };
+  std::vector<ClearBall> balls(static_cast<std::size_t>(supers[0]) * supers[1] * supers[2]);
+  if (std::isfinite(options.band_mm)) {
+    tbb::parallel_for(std::size_t{0}, balls.size(), [&](std::size_t s) {
+      const int si = static_cast<int>(s % supers[0]), sj = static_cast<int>(s / supers[0] % supers[1]),
+                sk = static_cast<int>(s / supers[0] / supers[1]);
+      Vec3 lo, hi;
+      for (int a = 0; a < 3; ++a) {
+        const int b = (a == 0 ? si : a == 1 ? sj : sk) * kSuper * kBlock;
+        lo[a] = b;
+        hi[a] = std::min(grid.size[a], b + kSuper * kBlock) - 1;
+      }
+      const Vec3 centre = grid.origin + m * (0.5 * (lo + hi));
+      const double bound = options.band_mm + (m * (hi - lo)).norm();
+      const ClosestHit hit = f.closest(centre, bound * bound);
+      balls[s] = {centre, hit.triangle >= 0 ? std::sqrt(hit.squared_distance) : bound};
+    });
+  }
   constexpr int kSlabsPerLoop = 8;
+  // Signs pass between voxels only where they are constant off the surface: the winding number
+  // (its rule is meant for closed surfaces), and the pseudonormal sign of a closed, consistently
+  // oriented surface.
+  const bool carry_signs =
+      f.rule == SignRule::WindingNumber ||
+      (f.rule == SignRule::Pseudonormal && f.topology.closed() && f.topology.consistentlyOriented());
   for (int kb0 = 0; kb0 < blocks[2]; kb0 += kSlabsPerLoop) {
     reportProgress(progress, static_cast<double>(kb0) / blocks[2], "distance volume");
     const int slabs = std::min(kSlabsPerLoop, blocks[2] - kb0);
     tbb::parallel_for(0, slabs * blocks[1], [&](int row) {
       const int kb = kb0 + row / blocks[1], jb = row % blocks[1];
-      Carry carry;
+      RowState state;
       Scratch scratch;
       for (int ib = 0; ib < blocks[0]; ++ib) {
         const std::array<int, 3> lo{ib * kBlock, jb * kBlock, kb * kBlock};
@@ -227,7 +337,8 @@ ImageF signedDistanceVolume(const SignedDistanceField& field, const ImageGeometr
                                     std::min(grid.size[1], lo[1] + kBlock),
                                     std::min(grid.size[2], lo[2] + kBlock)};
         counts[(static_cast<std::size_t>(kb) * blocks[1] + jb) * blocks[0] + ib] =
-            fillBlock(field.impl(), grid, m, options.band_mm, lo, hi, carry, scratch, out);
+            fillBlock(f, grid, m, options.band_mm, carry_signs,
+                      balls[superblock(ib, jb, kb)], lo, hi, state, scratch, out);
       }
     });
   }

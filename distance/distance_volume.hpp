@@ -15,9 +15,12 @@ namespace arteria {
 struct DistanceVolumeOptions {
   // Narrow band half-width (mm). Voxels whose centre is within `band_mm` of the surface get
   // the exact signed distance; all others get +band_mm or -band_mm with their sign. The
-  // sign of those far voxels is exact for the winding-number rule; for the pseudonormal
-  // rule (open surfaces, whose sign is not constant away from the surface) it is the sign
-  // of the centre of their 4^3-voxel block when that block holds no surface, else their own.
+  // sign of those far voxels is exact for the winding-number rule and for the pseudonormal
+  // rule on a closed, consistently oriented surface without self-intersections (where both
+  // are constant off the surface and are passed between voxels whose surface-free balls
+  // overlap); for the pseudonormal rule
+  // on an open surface (whose sign is not constant away from it) it is the sign of the centre
+  // of their 4^3-voxel block when that block holds no surface, else their own.
   // Infinity (default) computes every voxel.
   double band_mm = INFINITY;
   std::string validate() const;

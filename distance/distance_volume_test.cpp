@@ -4,6 +4,7 @@
 #include <tbb/global_control.h>
 
 #include <Eigen/Geometry>
+#include <random>
 
 #include "core/error.hpp"
 #include "distance/test_surfaces.hpp"
@@ -34,7 +35,9 @@ void expectMatchesQueries(const SignedDistanceField& f, const ImageF& volume, do
           ++exact;
         } else {
           ASSERT_EQ(std::abs(v), static_cast<float>(band)) << i << " " << j << " " << k;
-          if (f.signRule() == SignRule::WindingNumber) {
+          // Beyond the band the sign is the voxel's own where it is constant off the surface.
+          if (f.signRule() == SignRule::WindingNumber ||
+              (f.topology().closed() && f.topology().consistentlyOriented())) {
             ASSERT_EQ(v < 0, d < 0) << i << " " << j << " " << k;
           }
         }
@@ -60,6 +63,36 @@ TEST(DistanceVolume, SphereOnObliqueAnisotropicGridFullAndNarrowBand) {
   EXPECT_GT(summary.clamped_voxels, 0u);
   EXPECT_EQ(summary.exact_voxels + summary.clamped_voxels, g.voxelCount());
   expectMatchesQueries(f, band, 2.0);
+}
+
+TEST(DistanceVolume, ClosedSurfaceWithPseudonormalsAndDegenerateSoup) {
+  SignedDistanceOptions pseudo;
+  pseudo.sign = SignRule::Pseudonormal;
+  SignedDistanceField f(test_surfaces::torus(8, 2.5, 48, 16), pseudo);
+  const ImageGeometry g = obliqueGrid({40, 40, 20}, Vec3(0.6, 0.6, 0.8));
+  DistanceVolumeOptions narrow;
+  narrow.band_mm = 1.0;
+  expectMatchesQueries(f, signedDistanceVolume(f, g, narrow), 1.0);
+  // Slivers, zero-area and repeated triangles beside a torus (unsigned: only distances).
+  TriangleMesh soup = test_surfaces::torus(8, 2.5, 24, 10);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-9, 9);
+  for (int t = 0; t < 60; ++t) {
+    const Vec3 a(u(rng), u(rng), 0.3 * u(rng));
+    const Vec3 b = a + Vec3(0.2 * u(rng), 0.2 * u(rng), 0.1 * u(rng));
+    const int base = static_cast<int>(soup.points.size());
+    soup.points.push_back(a);
+    soup.points.push_back(b);
+    soup.points.push_back(t % 2 ? Vec3(a + 0.5 * (b - a) + Vec3(1e-9, -1e-9, 0))
+                                : Vec3(a + 0.25 * (b - a)));
+    soup.cells.push_back({base, base + 1, base + 2});
+  }
+  SignedDistanceOptions plain;
+  plain.sign = SignRule::Unsigned;
+  plain.reject_non_manifold = false;
+  SignedDistanceField s(soup, plain);
+  expectMatchesQueries(s, signedDistanceVolume(s, g), INFINITY);
+  expectMatchesQueries(s, signedDistanceVolume(s, g, narrow), 1.0);
 }
 
 TEST(DistanceVolume, OpenTubePseudonormalSignPerVoxel) {

@@ -3,10 +3,13 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <immintrin.h>
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <numbers>
 #include <numeric>
@@ -500,8 +503,7 @@ double solidAngle(const Vec3& a, const Vec3& b, const Vec3& c) {
 }  // namespace
 
 namespace {
-// The closest triangle found so far for one point, and the test of one more candidate: the
-// part shared by the tree search and by the search over a block's gathered leaves.
+// The closest triangle found so far for one point, and the test of one more candidate.
 struct ClosestSearch {
   const SignedDistanceField::Impl& f;
   const Vec3& p;
@@ -514,18 +516,13 @@ struct ClosestSearch {
   // Packed triangle i; ties go to the lowest cell index, so the order of candidates never
   // matters.
   void consider(int i) {
-    // Bounding-cylinder rejection. The margins (1e-12 on the height, 1e-7 on the in-plane
-    // distance, whose square root amplifies the cancellation in |p - c|^2 - h^2) exceed the
-    // rounding of the bound and of the exact distance by orders of magnitude, so a triangle at
-    // the best distance (a tie) is never rejected.
+    // Bounding-cylinder rejection, the height alone first.
     const TriangleBound& bound = f.packed_bound[i];
     const Vec3 pc = p - bound.centre;
     const double h_raw = bound.normal.dot(pc);
-    const double h = std::max(std::abs(h_raw) - 1e-12 * (p_scale + bound.scale), 0.0);
+    const double h = cylinderHeight(bound, h_raw, p_scale);
     if (h * h > best.squared_distance) return;
-    const double e = std::max(std::sqrt(std::max(pc.squaredNorm() - h_raw * h_raw, 0.0)) -
-                                  bound.radius - 1e-7 * (p_scale + bound.scale),
-                              0.0);
+    const double e = cylinderOffset(bound, pc, h_raw, p_scale);
     if (h * h + e * e > best.squared_distance) return;
     const PackedTriangle& t = f.packed[i];
     const TriangleClosest r = closestPoint(p, t.a, t.b, t.c, t.thin);
@@ -537,24 +534,8 @@ struct ClosestSearch {
       best.local = r;
     }
   }
-  void considerLeaf(const BvhNode& n) {
-    for (int i = n.first; i < n.first + n.count; ++i) consider(i);
-  }
 };
 }  // namespace
-
-ClosestHit SignedDistanceField::Impl::closestAmong(const Vec3& p, std::span<const int> leaves,
-                                                   double max_squared, int hint) const {
-  ClosestSearch search(*this, p, max_squared);
-  if (hint >= 0) search.consider(packed_index[hint]);
-  for (const int leaf : leaves) {
-    const BvhNode& n = node(leaf);
-    if (boxDistanceSquared(n, p) <= search.best.squared_distance &&
-        discDistanceSquared(discs[leaf], p, search.p_scale) <= search.best.squared_distance)
-      search.considerLeaf(n);
-  }
-  return search.best;
-}
 
 void SignedDistanceField::Impl::gatherLeaves(const Vec3& p, double radius,
                                              std::vector<int>& leaves) const {
@@ -577,39 +558,257 @@ void SignedDistanceField::Impl::gatherLeaves(const Vec3& p, double radius,
   }
 }
 
-void SignedDistanceField::Impl::filterLeaves(const Vec3& p, double radius,
-                                             std::span<const int> from,
-                                             std::vector<NearLeaf>& near) const {
-  near.clear();
-  const double r2 = radius * radius;
-  const double p_scale = p.lpNorm<Eigen::Infinity>();
-  for (const int n : from) {
-    const double box = boxDistanceSquared(node(n), p);
-    if (box > r2) continue;
-    const double d2 = std::max(box, discDistanceSquared(discs[n], p, p_scale));
-    if (d2 <= r2) near.push_back({std::sqrt(d2), n});
-  }
-  std::sort(near.begin(), near.end(), [](const NearLeaf& x, const NearLeaf& y) {
-    return x.bound != y.bound ? x.bound < y.bound : x.node < y.node;
-  });
+namespace {
+// Eight doubles, one per point (or candidate), and their masks, in two AVX2 registers: plain
+// IEEE operations lane by lane, so each lane computes exactly what the scalar code computes
+// (no fused multiply-adds: -ffp-contract=off). Intrinsics rather than GCC's vector extensions,
+// which GCC 12 lowers lane by lane in scalar code under a target attribute.
+constexpr int kLanes = SignedDistanceField::Impl::kLanes;
+static_assert(kLanes == 8);
+#pragma GCC push_options
+#pragma GCC target("avx2")
+struct Lanes {
+  __m256d h[2];
+};
+struct Mask {
+  __m256d h[2];
+};
+inline Lanes broadcast(double x) { return {_mm256_set1_pd(x), _mm256_set1_pd(x)}; }
+inline Lanes load(const double* x) { return {_mm256_loadu_pd(x), _mm256_loadu_pd(x + 4)}; }
+inline void store(const Lanes& a, double* x) {
+  _mm256_storeu_pd(x, a.h[0]), _mm256_storeu_pd(x + 4, a.h[1]);
+}
+#define ARTERIA_LANES_BINARY(op, intrinsic)                                            \
+  inline Lanes operator op(const Lanes& a, const Lanes& b) {                           \
+    return {intrinsic(a.h[0], b.h[0]), intrinsic(a.h[1], b.h[1])};                     \
+  }                                                                                    \
+  inline Lanes operator op(const Lanes& a, double b) { return a op broadcast(b); }     \
+  inline Lanes operator op(double a, const Lanes& b) { return broadcast(a) op b; }
+ARTERIA_LANES_BINARY(+, _mm256_add_pd)
+ARTERIA_LANES_BINARY(-, _mm256_sub_pd)
+ARTERIA_LANES_BINARY(*, _mm256_mul_pd)
+ARTERIA_LANES_BINARY(/, _mm256_div_pd)
+#undef ARTERIA_LANES_BINARY
+#define ARTERIA_LANES_COMPARE(op, predicate)                                       \
+  inline Mask operator op(const Lanes& a, const Lanes& b) {                        \
+    return {_mm256_cmp_pd(a.h[0], b.h[0], predicate),                              \
+            _mm256_cmp_pd(a.h[1], b.h[1], predicate)};                             \
+  }                                                                                \
+  inline Mask operator op(const Lanes& a, double b) { return a op broadcast(b); }
+ARTERIA_LANES_COMPARE(<, _CMP_LT_OQ)
+ARTERIA_LANES_COMPARE(<=, _CMP_LE_OQ)
+ARTERIA_LANES_COMPARE(>, _CMP_GT_OQ)
+ARTERIA_LANES_COMPARE(>=, _CMP_GE_OQ)
+ARTERIA_LANES_COMPARE(==, _CMP_EQ_OQ)
+#undef ARTERIA_LANES_COMPARE
+inline Mask operator&(const Mask& a, const Mask& b) {
+  return {_mm256_and_pd(a.h[0], b.h[0]), _mm256_and_pd(a.h[1], b.h[1])};
+}
+inline Mask operator|(const Mask& a, const Mask& b) {
+  return {_mm256_or_pd(a.h[0], b.h[0]), _mm256_or_pd(a.h[1], b.h[1])};
+}
+// a & ~b
+inline Mask andNot(const Mask& a, const Mask& b) {
+  return {_mm256_andnot_pd(b.h[0], a.h[0]), _mm256_andnot_pd(b.h[1], a.h[1])};
+}
+// m ? a : b
+inline Lanes select(const Mask& m, const Lanes& a, const Lanes& b) {
+  return {_mm256_blendv_pd(b.h[0], a.h[0], m.h[0]), _mm256_blendv_pd(b.h[1], a.h[1], m.h[1])};
+}
+inline Lanes max0(const Lanes& a) { return select(a > 0.0, a, broadcast(0.0)); }
+inline Lanes abs(const Lanes& a) {
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  return {_mm256_andnot_pd(sign, a.h[0]), _mm256_andnot_pd(sign, a.h[1])};
+}
+inline Lanes sqrt(const Lanes& a) { return {_mm256_sqrt_pd(a.h[0]), _mm256_sqrt_pd(a.h[1])}; }
+inline int bits(const Mask& m) {
+  return _mm256_movemask_pd(m.h[0]) | _mm256_movemask_pd(m.h[1]) << 4;
 }
 
-ClosestHit SignedDistanceField::Impl::closestAmongNear(const Vec3& p,
-                                                       std::span<const NearLeaf> near, double slack,
-                                                       double max_squared, int hint) const {
-  ClosestSearch search(*this, p, max_squared);
-  if (hint >= 0) search.consider(packed_index[hint]);
-  for (const NearLeaf& leaf : near) {
-    // The bound is a distance to a convex set, so 1-Lipschitz: from p it is at least
-    // bound - slack; the relative margin covers the rounding of both.
-    const double lower = leaf.bound - slack;
-    if (lower > 0 && lower * lower > search.best.squared_distance * (1 + 1e-9)) break;
-    const BvhNode& n = node(leaf.node);
-    if (boxDistanceSquared(n, p) <= search.best.squared_distance &&
-        discDistanceSquared(discs[leaf.node], p, search.p_scale) <= search.best.squared_distance)
-      search.considerLeaf(n);
+// closestPoint(p, a, b, c, false).squared_distance for eight points, the same operations in
+// the same order (Eigen's 3-vector dot products and norms sum x, y, then z), every Voronoi
+// region evaluated and each point's own selected. Cell indices and packed indices are held as
+// doubles (exact below 2^53).
+void closestLanesAvx2(const PackedTriangle* packed, const int* candidates, std::size_t count,
+                      const double* px, const double* py, const double* pz, double* best_squared,
+                      int* best_packed) {
+  const Lanes x = load(px), y = load(py), z = load(pz);
+  Lanes best = load(best_squared);
+  double ids[kLanes], indices[kLanes];
+  for (int l = 0; l < kLanes; ++l) {
+    indices[l] = best_packed[l];
+    ids[l] = best_packed[l] >= 0 ? packed[best_packed[l]].id : INFINITY;
   }
-  return search.best;
+  Lanes best_id = load(ids), best_index = load(indices);
+  for (std::size_t n = 0; n < count; ++n) {
+    const int index = candidates[n];
+    const PackedTriangle& t = packed[index];
+    Lanes squared;
+    if (t.thin) [[unlikely]] {
+      double s[kLanes];
+      for (int l = 0; l < kLanes; ++l)
+        s[l] = closestPointThin(Vec3(px[l], py[l], pz[l]), t.a, t.b, t.c).squared_distance;
+      squared = load(s);
+    } else {
+      const double ax = t.a.x(), ay = t.a.y(), az = t.a.z();
+      const double bx = t.b.x(), by = t.b.y(), bz = t.b.z();
+      const double cx = t.c.x(), cy = t.c.y(), cz = t.c.z();
+      const double abx = bx - ax, aby = by - ay, abz = bz - az;
+      const double acx = cx - ax, acy = cy - ay, acz = cz - az;
+      const Lanes apx = x - ax, apy = y - ay, apz = z - az;
+      const Lanes d1 = (abx * apx + aby * apy) + abz * apz;
+      const Lanes d2 = (acx * apx + acy * apy) + acz * apz;
+      const Lanes bpx = x - bx, bpy = y - by, bpz = z - bz;
+      const Lanes d3 = (abx * bpx + aby * bpy) + abz * bpz;
+      const Lanes d4 = (acx * bpx + acy * bpy) + acz * bpz;
+      const Lanes vc = d1 * d4 - d3 * d2;
+      const Lanes cpx = x - cx, cpy = y - cy, cpz = z - cz;
+      const Lanes d5 = (abx * cpx + aby * cpy) + abz * cpz;
+      const Lanes d6 = (acx * cpx + acy * cpy) + acz * cpz;
+      const Lanes vb = d5 * d2 - d1 * d6;
+      const Lanes va = d3 * d6 - d5 * d4;
+      // The regions in closestPoint's order: the first that holds is the point's.
+      const Mask at_a = (d1 <= 0.0) & (d2 <= 0.0);
+      const Mask at_b = andNot((d3 >= 0.0) & (d4 <= d3), at_a);
+      Mask taken = at_a | at_b;
+      const Mask on_ab = andNot((vc <= 0.0) & (d1 >= 0.0) & (d3 <= 0.0), taken);
+      taken = taken | on_ab;
+      const Mask at_c = andNot((d6 >= 0.0) & (d5 <= d6), taken);
+      taken = taken | at_c;
+      const Mask on_ca = andNot((vb <= 0.0) & (d2 >= 0.0) & (d6 <= 0.0), taken);
+      taken = taken | on_ca;
+      const Lanes e43 = d4 - d3, e56 = d5 - d6;
+      const Mask on_bc = andNot((va <= 0.0) & (e43 >= 0.0) & (e56 >= 0.0), taken);
+      // Face (the remaining lanes): a + ab v + ac w.
+      const Lanes denom = 1.0 / ((va + vb) + vc);
+      const Lanes v = vb * denom, w = vc * denom;
+      Lanes qx = (ax + abx * v) + acx * w, qy = (ay + aby * v) + acy * w,
+            qz = (az + abz * v) + acz * w;
+      // Edge bc: b + t (c - b), or b itself when t == 0.
+      const Lanes tbc = e43 / (e43 + e56);
+      qx = select(on_bc, bx + tbc * (cx - bx), qx);
+      qy = select(on_bc, by + tbc * (cy - by), qy);
+      qz = select(on_bc, bz + tbc * (cz - bz), qz);
+      // Edge ca: c + (1 - d2 / (d2 - d6)) (a - c).
+      const Lanes sca = 1.0 - d2 / (d2 - d6);
+      qx = select(on_ca, cx + sca * (ax - cx), qx);
+      qy = select(on_ca, cy + sca * (ay - cy), qy);
+      qz = select(on_ca, cz + sca * (az - cz), qz);
+      // Edge ab: a + (d1 / (d1 - d3)) ab.
+      const Lanes tab = d1 / (d1 - d3);
+      qx = select(on_ab, ax + tab * abx, qx);
+      qy = select(on_ab, ay + tab * aby, qy);
+      qz = select(on_ab, az + tab * abz, qz);
+      // Vertices, including the edge cases that closestPoint sends to a vertex.
+      const Mask to_a = at_a | (on_ab & (d1 == 0.0)) | (on_ca & (d2 == 0.0));
+      const Mask to_b = at_b | (on_bc & (tbc == 0.0));
+      qx = select(to_a, broadcast(ax), select(to_b, broadcast(bx), select(at_c, broadcast(cx), qx)));
+      qy = select(to_a, broadcast(ay), select(to_b, broadcast(by), select(at_c, broadcast(cy), qy)));
+      qz = select(to_a, broadcast(az), select(to_b, broadcast(bz), select(at_c, broadcast(cz), qz)));
+      const Lanes dx = x - qx, dy = y - qy, dz = z - qz;
+      squared = (dx * dx + dy * dy) + dz * dz;
+    }
+    const Lanes id = broadcast(t.id);
+    const Mask better = (squared < best) | ((squared == best) & (id < best_id));
+    if (!bits(better)) continue;
+    best = select(better, squared, best);
+    best_id = select(better, id, best_id);
+    best_index = select(better, broadcast(index), best_index);
+  }
+  store(best, best_squared);
+  store(best_index, indices);
+  for (int l = 0; l < kLanes; ++l) best_packed[l] = static_cast<int>(indices[l]);
+}
+
+// cylinderDistanceSquared of eight candidates at a time, the same operations lane by lane; the
+// indices of those within `limit` (squared mm) go to `out`, which returns their count.
+std::size_t nearLanesAvx2(const double* cx, const double* cy, const double* cz,
+                          const double* nx, const double* ny, const double* nz,
+                          const double* radius, const double* scale, const int* index,
+                          std::size_t count, double px, double py, double pz, double p_scale,
+                          double limit, int* out) {
+  std::size_t kept = 0;
+  for (std::size_t t = 0; t < count; t += kLanes) {
+    const Lanes s = load(scale + t);
+    const Lanes pcx = px - load(cx + t), pcy = py - load(cy + t), pcz = pz - load(cz + t);
+    const Lanes h_raw = (load(nx + t) * pcx + load(ny + t) * pcy) + load(nz + t) * pcz;
+    const Lanes h = max0(abs(h_raw) - 1e-12 * (p_scale + s));
+    const Lanes q = max0(((pcx * pcx + pcy * pcy) + pcz * pcz) - h_raw * h_raw);
+    const Lanes e = max0((sqrt(q) - load(radius + t)) - 1e-7 * (p_scale + s));
+    int pass = bits((h * h + e * e) <= limit);
+    // Without branches: which candidates pass is unpredictable.
+    for (int l = 0; l < kLanes; ++l) {
+      out[kept] = index[std::min(t + l, count - 1)];
+      kept += (pass >> l & 1) && t + l < count;
+    }
+  }
+  return kept;
+}
+#pragma GCC pop_options
+
+const bool kHaveAvx2 = __builtin_cpu_supports("avx2");
+}  // namespace
+
+void SignedDistanceField::Impl::closestOfLanes(const std::array<Vec3, kLanes>& p,
+                                               std::span<const int> candidates,
+                                               LaneClosest& best) const {
+  if (kHaveAvx2) {
+    double px[kLanes], py[kLanes], pz[kLanes];
+    for (int l = 0; l < kLanes; ++l) px[l] = p[l].x(), py[l] = p[l].y(), pz[l] = p[l].z();
+    closestLanesAvx2(packed.data(), candidates.data(), candidates.size(), px, py, pz,
+                     best.squared_distance.data(), best.packed.data());
+    return;
+  }
+  // Without AVX2, the scalar code itself (the reference the lanes reproduce).
+  for (int l = 0; l < kLanes; ++l)
+    for (const int i : candidates) {
+      const PackedTriangle& t = packed[i];
+      const double d2 = closestPoint(p[l], t.a, t.b, t.c, t.thin).squared_distance;
+      const int b = best.packed[l];
+      if (d2 < best.squared_distance[l] ||
+          (d2 == best.squared_distance[l] && (b < 0 || t.id < packed[b].id)))
+        best.squared_distance[l] = d2, best.packed[l] = i;
+    }
+}
+
+void SignedDistanceField::Impl::CandidateBounds::assign(const Impl& f, std::span<const int> from) {
+  const std::size_t n = from.size();
+  // Padded to whole SIMD groups with copies of the last candidate.
+  const std::size_t padded = (n + kLanes - 1) / kLanes * kLanes;
+  for (auto* v : {&cx, &cy, &cz, &nx, &ny, &nz, &radius, &scale}) v->resize(padded);
+  index.assign(from.begin(), from.end());
+  for (std::size_t t = 0; t < padded; ++t) {
+    const TriangleBound& b = f.packed_bound[from[std::min(t, n - 1)]];
+    cx[t] = b.centre.x(), cy[t] = b.centre.y(), cz[t] = b.centre.z();
+    nx[t] = b.normal.x(), ny[t] = b.normal.y(), nz[t] = b.normal.z();
+    radius[t] = b.radius, scale[t] = b.scale;
+  }
+  bounds = &f.packed_bound;
+}
+
+void SignedDistanceField::Impl::CandidateBounds::near(const Vec3& p, double radius_mm,
+                                                      std::vector<int>& out) const {
+  const double limit = radius_mm * radius_mm;
+  const double p_scale = p.lpNorm<Eigen::Infinity>();
+  if (kHaveAvx2) {
+    out.resize(index.size() + kLanes);
+    out.resize(nearLanesAvx2(cx.data(), cy.data(), cz.data(), nx.data(), ny.data(), nz.data(),
+                             radius.data(), scale.data(), index.data(), index.size(), p.x(),
+                             p.y(), p.z(), p_scale, limit, out.data()));
+    return;
+  }
+  out.clear();
+  for (const int i : index)
+    if (cylinderDistanceSquared((*bounds)[i], p, p_scale) <= limit) out.push_back(i);
+}
+
+ClosestHit SignedDistanceField::Impl::hitOn(const Vec3& p, int i) const {
+  const PackedTriangle& t = packed[i];
+  ClosestHit hit;
+  hit.local = closestPoint(p, t.a, t.b, t.c, t.thin);
+  hit.squared_distance = hit.local.squared_distance;
+  hit.triangle = t.id;
+  return hit;
 }
 
 ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared, int hint) const {

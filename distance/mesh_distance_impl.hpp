@@ -1,7 +1,9 @@
 // Internals of SignedDistanceField shared by the distance/ sources (not a public API).
 #pragma once
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <limits>
 #include <span>
 #include <utility>
@@ -65,6 +67,27 @@ struct WindingNode {
   double radius;     // bound on |vertex - centre| over the node, mm
 };
 
+// Lower bounds of the bounding cylinder of a triangle at a point p (pc = p - centre, h_raw =
+// normal . pc): the height above its plane and the in-plane distance beyond its circle. The
+// margins (1e-12 on the height, 1e-7 on the in-plane distance, whose square root amplifies the
+// cancellation in |pc|^2 - h^2) exceed the rounding of the bound and of the exact distance by
+// orders of magnitude, so a triangle at the best distance (a tie) is never rejected.
+inline double cylinderHeight(const TriangleBound& b, double h_raw, double p_scale) {
+  return std::max(std::abs(h_raw) - 1e-12 * (p_scale + b.scale), 0.0);
+}
+inline double cylinderOffset(const TriangleBound& b, const Vec3& pc, double h_raw,
+                             double p_scale) {
+  return std::max(std::sqrt(std::max(pc.squaredNorm() - h_raw * h_raw, 0.0)) - b.radius -
+                      1e-7 * (p_scale + b.scale),
+                  0.0);
+}
+inline double cylinderDistanceSquared(const TriangleBound& b, const Vec3& p, double p_scale) {
+  const Vec3 pc = p - b.centre;
+  const double h_raw = b.normal.dot(pc);
+  const double h = cylinderHeight(b, h_raw, p_scale), e = cylinderOffset(b, pc, h_raw, p_scale);
+  return h * h + e * e;
+}
+
 struct ClosestHit {
   double squared_distance = std::numeric_limits<double>::infinity();
   int triangle = -1;  // mesh cell index, -1 if none within the bound
@@ -98,24 +121,33 @@ struct SignedDistanceField::Impl {
   // first (a good upper bound speeds up pruning), or -1.
   ClosestHit closest(const Vec3& p, double max_squared = std::numeric_limits<double>::infinity(),
                      int hint = -1) const;
-  // The same answer as closest(p, max_squared) computed from a superset of the leaves that can
-  // hold it (gathered by gatherLeaves / filterLeaves for a block of voxels): the tree is
-  // descended once per block instead of once per voxel. With `near` (a leaf list sorted by
-  // lower bound from a point within `slack` of p) the search stops at the first leaf whose
-  // bound minus `slack` exceeds the best distance found.
-  ClosestHit closestAmong(const Vec3& p, std::span<const int> leaves, double max_squared,
-                          int hint = -1) const;
-  struct NearLeaf {
-    double bound;  // lower bound on the distance (mm) from the filtering point
-    int node;
-  };
-  ClosestHit closestAmongNear(const Vec3& p, std::span<const NearLeaf> near, double slack,
-                              double max_squared, int hint = -1) const;
-  // Every leaf whose box comes within `radius` (mm) of p, in tree order.
+  // Every leaf whose box and disc come within `radius` (mm) of p, in tree order.
   void gatherLeaves(const Vec3& p, double radius, std::vector<int>& leaves) const;
-  // The leaves of `from` within `radius` of p, nearest first (a sub-block's share of a block's).
-  void filterLeaves(const Vec3& p, double radius, std::span<const int> from,
-                    std::vector<NearLeaf>& near) const;
+  // Closest triangles of kLanes points at once among the packed triangles `candidates`, one
+  // SIMD lane per point: per lane the triangle of least squared distance, ties to the lowest
+  // cell index, kept only if it beats what `best` holds (initialise it with the bound, e.g.
+  // max_squared and packed -1). The squared distances are those of closestPointOnTriangle bit
+  // for bit (the same operations in the same order), so when the candidates include every
+  // triangle that can be closest, the answer is closest()'s.
+  static constexpr int kLanes = 8;
+  struct LaneClosest {
+    std::array<double, kLanes> squared_distance;
+    std::array<int, kLanes> packed;  // packed triangle, -1 if none within the bound
+  };
+  void closestOfLanes(const std::array<Vec3, kLanes>& p, std::span<const int> candidates,
+                      LaneClosest& best) const;
+  // Bounding cylinders of a list of packed triangles side by side (structure of arrays), for
+  // selecting among them many times: near(p, r) lists those whose cylinder comes within r (mm)
+  // of p (cylinderDistanceSquared <= r^2), in list order, kLanes at a time.
+  struct CandidateBounds {
+    std::vector<double> cx, cy, cz, nx, ny, nz, radius, scale;
+    std::vector<int> index;
+    const std::vector<TriangleBound>* bounds = nullptr;
+    void assign(const Impl& f, std::span<const int> from);
+    void near(const Vec3& p, double radius_mm, std::vector<int>& out) const;
+  };
+  // The hit of p on packed triangle i: closest point and feature, as closest() reports it.
+  ClosestHit hitOn(const Vec3& p, int packed_triangle) const;
   double winding(const Vec3& p) const;
   double windingExact(const Vec3& p) const;
   bool insideByWinding(const Vec3& p) const;

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "core/error.hpp"
+#include "distance/mesh_distance_impl.hpp"
 #include "distance/test_surfaces.hpp"
 
 namespace arteria {
@@ -296,13 +297,9 @@ TEST(SignedDistanceField, MatchesBruteForceOnRandomAndDegenerateMeshes) {
   }
 }
 
-// Batch queries run in a space-filling-curve order, each hinted with its predecessor's
-// triangle, and prune triangles with bounding cylinders: none of that may change an answer.
-// Against brute force over every triangle, bit for bit (same arithmetic per triangle; ties to
-// the lowest cell index), on a soup of slivers and repeated vertices, with points on vertices
-// and edges and many points at equal distance from several triangles.
-TEST(SignedDistanceField, BatchQueriesEqualBruteForceBitForBit) {
-  std::mt19937 rng(11);
+// A torus and 200 random triangles beside it, every other one a sliver (a vertex 1e-9 off the
+// middle of the opposite edge).
+TriangleMesh sliverSoup(std::mt19937& rng) {
   TriangleMesh soup = torus(6, 2, 24, 10);
   for (int t = 0; t < 200; ++t) {
     const Vec3 a = randomPoint(rng, Vec3::Constant(-9), Vec3::Constant(9));
@@ -315,6 +312,25 @@ TEST(SignedDistanceField, BatchQueriesEqualBruteForceBitForBit) {
                               : Vec3(a + randomPoint(rng, Vec3::Constant(-1), Vec3::Constant(1))));
     soup.cells.push_back({base, base + 1, base + 2});
   }
+  return soup;
+}
+
+// Squared distance and closest triangle over every triangle (ties: the lowest index).
+std::pair<double, int> bruteForceClosest(const TriangleMesh& m, const Vec3& p) {
+  double best = INFINITY;
+  int triangle = -1;
+  for (std::size_t c = 0; c < m.cells.size(); ++c) {
+    const auto& t = m.cells[c];
+    const double d2 =
+        closestPointOnTriangle(p, m.points[t[0]], m.points[t[1]], m.points[t[2]]).squared_distance;
+    if (d2 < best) best = d2, triangle = static_cast<int>(c);
+  }
+  return {best, triangle};
+}
+
+// Random points around a soup, on its vertices, on its edges, above its vertices, and on the
+// torus axis (equidistant from a ring of triangles: ties).
+std::vector<Vec3> probePoints(const TriangleMesh& soup, std::mt19937& rng) {
   std::vector<Vec3> pts;
   for (int n = 0; n < 6000; ++n)
     pts.push_back(randomPoint(rng, Vec3::Constant(-11), Vec3::Constant(11)));
@@ -327,6 +343,18 @@ TEST(SignedDistanceField, BatchQueriesEqualBruteForceBitForBit) {
   }
   for (int n = 0; n < 200; ++n)
     pts.push_back(Vec3(0, 0, 0.25 * n - 25));  // on the torus axis: ties
+  return pts;
+}
+
+// Batch queries run in a space-filling-curve order, each hinted with its predecessor's
+// triangle, and prune triangles with bounding cylinders: none of that may change an answer.
+// Against brute force over every triangle, bit for bit (same arithmetic per triangle; ties to
+// the lowest cell index), on a soup of slivers and repeated vertices, with points on vertices
+// and edges and many points at equal distance from several triangles.
+TEST(SignedDistanceField, BatchQueriesEqualBruteForceBitForBit) {
+  std::mt19937 rng(11);
+  const TriangleMesh soup = sliverSoup(rng);
+  const std::vector<Vec3> pts = probePoints(soup, rng);
   SignedDistanceOptions options;
   options.reject_non_manifold = false;
   options.sign = SignRule::Unsigned;
@@ -336,15 +364,7 @@ TEST(SignedDistanceField, BatchQueriesEqualBruteForceBitForBit) {
     const std::vector<DistanceQuery> batch = f.queries(pts);
     const std::vector<double> distances = f.signedDistances(pts);
     for (std::size_t i = 0; i < pts.size(); ++i) {
-      double best = INFINITY;
-      int triangle = -1;
-      for (std::size_t c = 0; c < soup.cells.size(); ++c) {
-        const auto& t = soup.cells[c];
-        const double d2 =
-            closestPointOnTriangle(pts[i], soup.points[t[0]], soup.points[t[1]], soup.points[t[2]])
-                .squared_distance;
-        if (d2 < best) best = d2, triangle = static_cast<int>(c);
-      }
+      const auto [best, triangle] = bruteForceClosest(soup, pts[i]);
       ASSERT_EQ(batch[i].distance, std::sqrt(best)) << i;
       ASSERT_EQ(batch[i].triangle, triangle) << i;
       ASSERT_EQ(distances[i], batch[i].distance) << i;
@@ -352,6 +372,42 @@ TEST(SignedDistanceField, BatchQueriesEqualBruteForceBitForBit) {
       ASSERT_EQ(single.triangle, batch[i].triangle) << i;
       ASSERT_EQ(single.closest, batch[i].closest) << i;
       ASSERT_EQ(single.feature, batch[i].feature) << i;
+    }
+  }
+}
+
+// The SIMD lanes of the distance volume (eight points at once against a list of triangles)
+// against brute force with closestPointOnTriangle, bit for bit: squared distance and triangle
+// (ties to the lowest cell index), on slivers, zero-area and repeated triangles, with points on
+// vertices, on edges and equidistant from several triangles.
+TEST(SignedDistanceField, LanesEqualBruteForceBitForBit) {
+  std::mt19937 rng(12);
+  TriangleMesh soup = sliverSoup(rng);
+  const std::vector<Vec3> pts = probePoints(soup, rng);
+  const int n = static_cast<int>(soup.points.size());
+  soup.points.push_back(0.5 * (soup.points[n - 1] + soup.points[n - 2]));
+  soup.cells.push_back({n - 2, n - 1, n});      // zero area
+  soup.cells.push_back(soup.cells[n / 3 - 2]);  // repeated: ties
+  SignedDistanceOptions options;
+  options.reject_non_manifold = false;
+  options.sign = SignRule::Unsigned;
+  const SignedDistanceField f(soup, options);
+  const auto& impl = f.impl();
+  std::vector<int> all(impl.packed.size());
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  constexpr int kLanes = SignedDistanceField::Impl::kLanes;
+  for (std::size_t first = 0; first < pts.size(); first += kLanes) {
+    std::array<Vec3, kLanes> p;
+    for (int l = 0; l < kLanes; ++l) p[l] = pts[std::min(first + l, pts.size() - 1)];
+    SignedDistanceField::Impl::LaneClosest best;
+    best.squared_distance.fill(INFINITY);
+    best.packed.fill(-1);
+    impl.closestOfLanes(p, all, best);
+    for (int l = 0; l < kLanes; ++l) {
+      const auto [expected, triangle] = bruteForceClosest(soup, p[l]);
+      ASSERT_EQ(best.squared_distance[l], expected) << first + l;
+      ASSERT_GE(best.packed[l], 0) << first + l;
+      ASSERT_EQ(impl.packed[best.packed[l]].id, triangle) << first + l;
     }
   }
 }
