@@ -54,6 +54,7 @@ nlohmann::json levelJson(const LevelSummary& l) {
           {"converged", l.converged},
           {"rms_residual", l.rms_residual},
           {"max_update_mm", l.max_update_mm},
+          {"objective", l.objective},
           {"time_s", l.time_s}};
 }
 
@@ -87,10 +88,19 @@ int main(int argc, char** argv) {
   app.add_option("--grid-final", options.grid_final,
                  "Final control grid spacing: mm, or negative = voxels")
       ->capture_default_str();
-  app.add_flag("--no-intensity", no_intensity, "Do not solve for the smooth intensity offset");
+  app.add_flag("--no-intensity", no_intensity, "Do not solve for the smooth intensity correction");
+  std::string intensity_model = "gain";
+  app.add_option("--intensity-model", intensity_model,
+                 "gain (smooth relative gain, for multiplicative bias) or offset (additive)")
+      ->check(CLI::IsMember({"gain", "offset"}))
+      ->capture_default_str();
   app.add_option("--ref-mask", ref_mask, "Mask on R's grid (non-zero = use)")->check(CLI::ExistingFile);
   app.add_option("--flo-mask", flo_mask, "Mask on F's grid (non-zero = use)")->check(CLI::ExistingFile);
   app.add_option("--max-iterations", options.max_iterations, "Gauss-Newton iterations per level")
+      ->capture_default_str();
+  app.add_option("--objective-tolerance", options.objective_tolerance,
+                 "Stop a level when an iteration lowers the objective by at most this fraction of "
+                 "the level's first iteration's decrease (0 = never)")
       ->capture_default_str();
 
   auto* apply = app.add_subcommand("apply", "Carry an image, points or a mesh through a "
@@ -151,6 +161,7 @@ int main(int argc, char** argv) {
     if (ref.empty() || flo.empty()) throw InvalidOption("--ref/--flo", "both are required");
     if (common.out.empty()) throw InvalidOption("--out", "is required");
     options.intensity = !no_intensity;
+    options.intensity_model = intensity_model == "gain" ? IntensityModel::Gain : IntensityModel::Offset;
     if (const std::string msg = options.validate(); !msg.empty())
       throw InvalidOption("registration", msg);
     // Read and check everything before the output directory is touched.
@@ -186,9 +197,14 @@ int main(int argc, char** argv) {
 
     const ImageF field = result.transform.denseField(reference.geometry);
     writeDisplacementField(run.file("displacement.nii.gz"), field);
-    writeImage(run.file("warped.nii.gz"), warpImage(floating, field));
+    const ImageF warped = warpImage(floating, field);
+    writeImage(run.file("warped.nii.gz"), warped);
+    // F(T(x)) ≈ R(x) + offset in either intensity model; the gain model's own field too.
     writeImage(run.file("intensity_offset.nii.gz"),
-               result.transform.intensityOffset(reference.geometry));
+               result.transform.intensityCorrection(reference, warped));
+    if (options.intensity && options.intensity_model == IntensityModel::Gain)
+      writeImage(run.file("intensity_gain.nii.gz"),
+                 result.transform.intensityOffset(reference.geometry));
     const auto mapAll = [&](const std::vector<Vec3>& p) {
       std::vector<Vec3> out(p.size());
       for (std::size_t i = 0; i < p.size(); ++i) out[i] = result.transform.mapPoint(p[i]);

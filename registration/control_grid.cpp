@@ -98,6 +98,17 @@ ImageF ControlGridTransform::intensityOffset(const ImageGeometry& geometry) cons
   return out;
 }
 
+ImageF ControlGridTransform::intensityCorrection(const ImageF& reference,
+                                                 const ImageF& warped) const {
+  if (!warped.geometry.sameGrid(reference.geometry))
+    throw InvalidInput("warped image", "is not on the reference's grid");
+  ImageF out = intensityOffset(reference.geometry);
+  if (intensity_model == IntensityModel::Gain)
+    for (std::size_t v = 0; v < out.data.size(); ++v)
+      out.data[v] = static_cast<float>(0.5 * out.data[v] * (double(reference.data[v]) + warped.data[v]));
+  return out;
+}
+
 ImageF warpImage(const ImageF& image, const ControlGridTransform& transform,
                  const ImageGeometry& target, Interpolation interpolation, float outside_value) {
   return warpImage(image, transform.denseField(target), interpolation, outside_value);

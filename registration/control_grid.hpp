@@ -3,7 +3,8 @@
 //
 // Direction convention (../shared/CONVENTIONS.md): the transform T is defined on the
 // reference R's space and maps a physical LPS point x of R to T(x) = x + u(x) in the
-// floating image F's space, so that F(T(x)) ≈ R(x) + s(x), s the intensity offset.
+// floating image F's space, so that F(T(x)) ≈ R(x) + s(x), s the intensity correction
+// (an offset, or a relative gain G with s = G·(R + F(T))/2: IntensityModel).
 // Resampling F through T gives an image aligned with R; points and meshes given in R's
 // space are carried into F's space by mapPoint.
 #pragma once
@@ -14,15 +15,24 @@
 
 namespace arteria {
 
+// What the intensity unknown of the control nodes means (docs/registration.md).
+enum class IntensityModel {
+  Gain,    // a relative gain G (dimensionless): F(T(x))·(1 − G/2) ≈ R(x)·(1 + G/2), i.e.
+           // F(T(x)) ≈ R(x) + G·(R + F(T))/2 — what a smooth multiplicative bias needs
+  Offset,  // an additive offset s (intensity units): F(T(x)) ≈ R(x) + s(x)
+};
+
 struct ControlGridTransform {
   // Where the control nodes sit: same origin and direction as the reference image,
   // spacing = reference spacing times an integer per axis, sized to cover the reference's
   // voxel centres. A 2D grid has size[2] == 1.
   ImageGeometry grid;
-  // Per node (grid.linearIndex order): displacement in LPS mm, and intensity offset in
-  // the images' intensity units (zero when the intensity dimension is off).
+  // Per node (grid.linearIndex order): displacement in LPS mm, and the intensity value:
+  // an offset in the images' intensity units, or with IntensityModel::Gain a relative
+  // gain (dimensionless); zero when the intensity dimension is off.
   std::vector<Vec3> displacement_mm;
   std::vector<double> intensity_offset;
+  IntensityModel intensity_model = IntensityModel::Offset;
 
   // An identity transform on `grid`.
   static ControlGridTransform identity(const ImageGeometry& grid);
@@ -32,13 +42,17 @@ struct ControlGridTransform {
   Vec3 displacementAt(const Vec3& point_mm) const;
   // T(x) = x + u(x), LPS mm.
   Vec3 mapPoint(const Vec3& point_mm) const { return point_mm + displacementAt(point_mm); }
-  // s(x) at LPS point `point_mm` (intensity units).
+  // The node intensity value interpolated at LPS point `point_mm` (offset in intensity
+  // units, or gain: intensity_model).
   double intensityOffsetAt(const Vec3& point_mm) const;
 
   // u sampled at the voxel centres of `geometry`: a 3-component image of LPS mm.
   ImageF denseField(const ImageGeometry& geometry) const;
-  // s sampled at the voxel centres of `geometry` (scalar image, intensity units).
+  // The same sampled at the voxel centres of `geometry` (scalar image).
   ImageF intensityOffset(const ImageGeometry& geometry) const;
+  // The additive correction s(x) on `reference`'s grid, with F(T(x)) ≈ R(x) + s(x) in
+  // either model: the offset, or G·(R + F(T))/2 with `warped` = F(T(x)) on that grid.
+  ImageF intensityCorrection(const ImageF& reference, const ImageF& warped) const;
 };
 
 // `image` resampled through the transform onto `target` (normally the reference grid):

@@ -137,6 +137,7 @@ class LevelProblem {
       : level_(level), options_(options) {
     dims_ = reference.geometry.dimension;
     unknowns_ = dims_ + (options.intensity ? 1 : 0);
+    gain_ = options.intensity && options.intensity_model == IntensityModel::Gain;
     const auto& w = level.working;
     for (int a = 0; a < 3; ++a)
       axis_[a] = makeAxis(w.size[a], level.nodes[a], level.spacing[a]);
@@ -209,10 +210,16 @@ class LevelProblem {
             if (lo + hi == 0) continue;
             const double h = (lo + hi) * g.spacing[a];
             const double gf = (warped_[v + hi * stride] - warped_[v - lo * stride]) / h;
-            row[a] = static_cast<float>(0.5 * (ref_grad_[v * dims_ + a] + gf));
+            // Gain: r = R·(1 + G/2) − F(T)·(1 − G/2), whose gradients near the solution agree.
+            const double half_gain = gain_ ? 0.5 * offset_[v] : 0.0;
+            row[a] = static_cast<float>(0.5 * (ref_grad_[v * dims_ + a] * (1 + half_gain) +
+                                               gf * (1 - half_gain)));
           }
-          if (options_.intensity) row[dims_] = static_cast<float>(-sigma_);
-          residual_[v] = static_cast<float>(reference_[v] - warped_[v] + offset_[v]);
+          const double mean = 0.5 * (double(reference_[v]) + warped_[v]);
+          if (options_.intensity)
+            row[dims_] = static_cast<float>(gain_ ? -sigma_ * mean : -sigma_);
+          residual_[v] = static_cast<float>(reference_[v] - warped_[v] +
+                                            (gain_ ? offset_[v] * mean : offset_[v]));
         }
     });
     valid_count_ = static_cast<std::size_t>(
@@ -234,7 +241,13 @@ class LevelProblem {
       for (int a = 0; a < dims_; ++a) s += double(ref_grad_[v * dims_ + a]) * ref_grad_[v * dims_ + a];
       return s;
     });
-    sigma_ = valid_count_ && g2 > 0 ? std::sqrt(g2 / (dims_ * double(valid_count_))) : 1.0;
+    // Gain: the column is σ·(R + F(T))/2, so σ = RMS gradient component / RMS intensity.
+    const double m2 = gain_ ? deterministicSum(voxel_count_, [&](std::size_t v) {
+      if (!valid_[v]) return 0.0;
+      const double mean = 0.5 * (double(reference_[v]) + warped_[v]);
+      return mean * mean;
+    }) : double(valid_count_);
+    sigma_ = m2 > 0 && g2 > 0 ? std::sqrt(g2 / (dims_ * m2)) : 1.0;
     return sigma_;
   }
   double intensityScale() const { return sigma_; }
@@ -488,6 +501,7 @@ class LevelProblem {
   const Level& level_;
   const RegistrationOptions& options_;
   int dims_ = 3, unknowns_ = 4, slab_axis_ = 2;
+  bool gain_ = false;  // the intensity unknown is a relative gain (else an offset)
   std::array<AxisTable, 3> axis_;
   std::size_t node_count_ = 0, voxel_count_ = 0, valid_count_ = 0;
   std::vector<float> reference_, ref_grad_, warped_, offset_, rows_, residual_, base_u_, base_s_;
@@ -686,6 +700,8 @@ std::string RegistrationOptions::validate() const {
   if (!std::isfinite(grid_final) || grid_final == 0) return "grid_final must be non-zero (mm, or negative voxels)";
   if (!(intensity_smoothness > 0)) return "intensity_smoothness must be positive";
   if (!(tolerance_mm > 0)) return "tolerance_mm must be positive";
+  if (!(objective_tolerance >= 0 && objective_tolerance < 1))
+    return "objective_tolerance must be in [0, 1)";
   if (max_iterations < 1) return "max_iterations must be at least 1";
   if (!(pyramid_smoothing >= 0) || !(final_smoothing_mm >= 0)) return "smoothing must be >= 0";
   if (pcg_max_iterations < 1 || !(pcg_relative_tolerance > 0)) return "PCG limits must be positive";
@@ -795,7 +811,7 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
     }
     ls.intensity_scale = options.intensity ? sigma : 0.0;
     std::vector<double> rhs, delta, reg;
-    double lambda = 0, epsilon = 0;
+    double lambda = 0, epsilon = 0, first_decrease = 0;
     auto objective = [&](double r, const std::vector<double>& v) {
       reg.assign(v.size(), 0.0);
       problem.addRegulariser(lambda, v, reg);
@@ -827,6 +843,7 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
       }
       // Gauss-Newton step with backtracking on the objective ½|r|² + ½λ xᵀ(ΔᵀΔ⊗W)x.
       const double before = objective(rms, x);
+      ls.objective.push_back(before);
       double step = 1.0;
       for (std::size_t i = 0; i < x.size(); ++i) x[i] += delta[i];
       rms = problem.linearise(x);
@@ -836,22 +853,28 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
         rms = problem.linearise(x);
       }
       ls.max_update_mm.push_back(step * max_update);
+      const double after = objective(rms, x);
       ++ls.iterations;
       // A step that empties the overlap lowers the objective (no residual left) but fits
       // nothing: stop, and say so instead of reporting convergence.
       if (overlapLost()) break;
-      if (objective(rms, x) > before) {  // no descent along this step: at the minimum
+      if (after > before) {  // no descent along this step: at the minimum
         for (std::size_t i = 0; i < x.size(); ++i) x[i] -= step * delta[i];
         rms = problem.linearise(x);
         ls.converged = true;
         break;
       }
-      if (step * max_update < options.tolerance_mm) {
+      // Stalled: this step gained little against the level's first one (a slow drift of
+      // weakly determined nodes, not convergence of the fit; docs/registration.md).
+      if (it == 0) first_decrease = before - after;
+      if (step * max_update < options.tolerance_mm ||
+          (it > 0 && before - after <= options.objective_tolerance * first_decrease)) {
         ls.converged = true;
         break;
       }
     }
     ls.rms_residual.push_back(rms);
+    ls.objective.push_back(objective(rms, x));
     values = x;
     if (options.intensity)
       for (std::size_t n = 0; n < problem.nodeCount(); ++n) values[n * B + dims] *= sigma;
@@ -869,6 +892,7 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
   const Level& last = levels.back();
   auto& t = result.transform;
   t = ControlGridTransform::identity(last.grid);
+  if (options.intensity) t.intensity_model = options.intensity_model;
   for (std::size_t n = 0; n < t.displacement_mm.size(); ++n) {
     Vec3 u = Vec3::Zero();
     for (int a = 0; a < dims; ++a) u += last.grid.direction.col(a) * values[n * B + a];

@@ -49,14 +49,26 @@ struct RegistrationOptions {
   // Solve for a smooth intensity offset s (4th unknown per node) with the displacement,
   // so that bias fields and contrast changes are not turned into false motion.
   bool intensity = true;
+  // What the intensity unknown is (control_grid.hpp): the additive offset of METHOD.md §1,
+  // or a smooth relative gain G with F(T)·(1 − G/2) ≈ R·(1 + G/2). A multiplicative bias
+  // is a gain, which an offset cannot follow across edges: between two images of the same
+  // object (frames, the bench pairs) Gain halves the error with a ±30% bias
+  // (docs/registration.md) and arteria-register defaults to it. Offset stays the library
+  // default because a gain times the image is edge-shaped where the image is, so it can
+  // trade with edge position when a synthetic template is registered to an image (the
+  // static segmentation's edge placement: 0.27 → 0.49 mm with Gain).
+  IntensityModel intensity_model = IntensityModel::Offset;
   // Relative weight of the Laplacian on s against the one on u, in the scaled unknowns
   // (s is scaled by the RMS gradient so that 1 intensity-unit-per-gradient counts as
   // 1 mm; see docs/registration.md). > 1: a smoother offset.
   double intensity_smoothness = 1.0;
   // Gauss-Newton iterations per level stop when the largest node update is below
-  // `tolerance_mm`, or after `max_iterations` (then the level is "not converged", which
-  // is reported, not an error).
+  // `tolerance_mm`, or when an iteration lowers the objective by at most
+  // `objective_tolerance` times what the level's first iteration lowered it (0: never),
+  // or after `max_iterations` (then the level is "not converged", which is reported, not
+  // an error).
   double tolerance_mm = 0.01;
+  double objective_tolerance = 0.1;
   int max_iterations = 8;
   // Pyramid: at a level whose grid is g times coarser than the final grid, both images
   // are smoothed with a Gaussian of sigma = pyramid_smoothing · g · voxel size (mm) and
@@ -97,6 +109,7 @@ struct LevelSummary {
   bool converged = false;        // max update fell below the tolerance
   std::vector<double> rms_residual;   // before each iteration, intensity units
   std::vector<double> max_update_mm;  // largest node displacement update per iteration
+  std::vector<double> objective;      // ½|r|² + ½λ xᵀ(ΔᵀΔ⊗W)x, as rms_residual
   double time_s = 0;
 };
 

@@ -243,9 +243,9 @@ TEST(Registration, IntensityDimensionAbsorbsBiasOnTube) {
   EXPECT_LT(ea.mean, 0.75);
   EXPECT_GT(ea.dice, 0.93);
   EXPECT_GT(ea.min_det, 0.0);
-  // The recovered offset is the bias's additive effect: F(T(x)) − R(x) ≈ s(x).
-  const ImageF off = a.transform.intensityOffset(g);
+  // The recovered correction is the bias's effect: F(T(x)) − R(x) ≈ s(x).
   const ImageF warped = warpImage(p.floating, a.transform, g);
+  const ImageF off = a.transform.intensityCorrection(p.reference, warped);
   const ImageSampler inside(p.floating, Interpolation::Linear);
   double err = 0, base = 0;
   for (std::size_t v = 0; v < off.data.size(); ++v) {
@@ -255,6 +255,39 @@ TEST(Registration, IntensityDimensionAbsorbsBiasOnTube) {
     base += std::pow(warped.data[v] - p.reference.data[v], 2);
   }
   EXPECT_LT(err, 0.5 * base);
+}
+
+// The bench's situation at a unit-test size: the same object in both images, F with a
+// ±30% multiplicative bias. A gain follows the bias across the blobs' edges, an offset
+// cannot (m·b − m is edge-shaped), so the offset's leftover residual becomes false motion.
+TEST(Registration, GainModelFollowsMultiplicativeBias) {
+  const ImageGeometry g = cubeGeometry(40, 1.5);
+  const Pair p = makePair(g, g, blobPhantom(Vec3::Zero(), 22), smoothField(Vec3::Zero(), 60, 4.0),
+                          0.3, 0.01);
+  RegistrationOptions gain, offset;
+  gain.intensity_model = IntensityModel::Gain;
+  const auto a = registerImages(p.reference, p.floating, gain);
+  const auto b = registerImages(p.reference, p.floating, offset);
+  const Accuracy ea = evaluate(p, a.transform), eb = evaluate(p, b.transform);
+  print("blobs bias+noise, gain", ea, a.summary);
+  print("blobs bias+noise, offset", eb, b.summary);
+  EXPECT_EQ(a.transform.intensity_model, IntensityModel::Gain);
+  EXPECT_LT(ea.mean, 0.22);
+  EXPECT_LT(ea.mean, 0.7 * eb.mean);
+  EXPECT_GT(ea.min_det, 0.0);
+  // The stalled-objective rule ends the levels long before max_iterations.
+  EXPECT_TRUE(a.summary.converged);
+  for (const auto& l : a.summary.levels) EXPECT_LT(l.iterations, gain.max_iterations);
+  // F(T(x)) − R(x) ≈ G·(R + F(T))/2: the correction explains most of the bias.
+  const ImageF warped = warpImage(p.floating, a.transform, g);
+  const ImageF off = a.transform.intensityCorrection(p.reference, warped);
+  double err = 0, base = 0;
+  for (std::size_t v = 0; v < off.data.size(); ++v) {
+    err += std::pow(warped.data[v] - p.reference.data[v] - off.data[v], 2);
+    base += std::pow(warped.data[v] - p.reference.data[v], 2);
+  }
+  std::printf("unexplained F(T) - R: %.3f of its energy\n", err / base);
+  EXPECT_LT(err, 0.4 * base);
 }
 
 TEST(Registration, NoiseWithoutBias) {
@@ -316,21 +349,24 @@ TEST(Registration, BitIdenticalAtAnyThreadCount) {
   const ImageGeometry g = cubeGeometry(28, 1.5);
   const Pair p = makePair(g, g, blobPhantom(Vec3::Zero(), 16),
                           smoothField(Vec3::Zero(), 40, 2.0), 0.2, 0.01);
-  RegistrationOptions o;
-  o.direct_max_unknowns = 1000;  // exercise both CHOLMOD and PCG levels
-  RegistrationResult one, many;
-  {
-    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
-    one = registerImages(p.reference, p.floating, o);
-  }
-  {
-    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 4);
-    many = registerImages(p.reference, p.floating, o);
-  }
-  ASSERT_EQ(one.transform.displacement_mm.size(), many.transform.displacement_mm.size());
-  for (std::size_t n = 0; n < one.transform.displacement_mm.size(); ++n) {
-    ASSERT_EQ(one.transform.displacement_mm[n], many.transform.displacement_mm[n]) << n;
-    ASSERT_EQ(one.transform.intensity_offset[n], many.transform.intensity_offset[n]) << n;
+  for (const IntensityModel model : {IntensityModel::Offset, IntensityModel::Gain}) {
+    RegistrationOptions o;
+    o.direct_max_unknowns = 1000;  // exercise both CHOLMOD and PCG levels
+    o.intensity_model = model;
+    RegistrationResult one, many;
+    {
+      tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+      one = registerImages(p.reference, p.floating, o);
+    }
+    {
+      tbb::global_control c(tbb::global_control::max_allowed_parallelism, 4);
+      many = registerImages(p.reference, p.floating, o);
+    }
+    ASSERT_EQ(one.transform.displacement_mm.size(), many.transform.displacement_mm.size());
+    for (std::size_t n = 0; n < one.transform.displacement_mm.size(); ++n) {
+      ASSERT_EQ(one.transform.displacement_mm[n], many.transform.displacement_mm[n]) << n;
+      ASSERT_EQ(one.transform.intensity_offset[n], many.transform.intensity_offset[n]) << n;
+    }
   }
 }
 

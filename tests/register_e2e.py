@@ -5,7 +5,8 @@ usage: register_e2e.py MODE ARTERIA_REGISTER WORKDIR
   synthetic  oblique anisotropic blob pair with a known smooth field: accuracy, --points
              agree with the dense field, `apply` reproduces warped.nii.gz and points.csv
   real       nibabel's anatomical.nii (real T1) pulled back through a known field, with a
-             smooth multiplicative bias on F: accuracy with and without --no-intensity
+             smooth multiplicative bias on F: accuracy with the gain (default) and offset
+             intensity models and with --no-intensity
   badinput   different dimension, empty mask, NaN voxels, unreadable file: exit 2, one
              line, no result files in DIR
 """
@@ -125,8 +126,8 @@ def synthetic(exe, work):
     out = f"{work}/out"
     run([exe, "--ref", f"{work}/ref.nii.gz", "--flo", f"{work}/flo.nii.gz", "--out", out,
          "--points", f"{work}/pts.csv", "--quiet"])
-    for name in ["displacement.nii.gz", "warped.nii.gz", "intensity_offset.nii.gz", "points.csv",
-                 "log.txt", "config.json", "summary.json"]:
+    for name in ["displacement.nii.gz", "warped.nii.gz", "intensity_offset.nii.gz",
+                 "intensity_gain.nii.gz", "points.csv", "log.txt", "config.json", "summary.json"]:
         check(os.path.exists(f"{out}/{name}"), f"{name} written")
     check(not [f for f in os.listdir(out) if f.startswith(".partial")], "no temporary files left")
     summary = json.load(open(f"{out}/summary.json"))
@@ -177,15 +178,17 @@ def real(exe, work):
     nib.save(nib.Nifti1Image((flo * bias).astype(np.float32), aff), f"{work}/flo.nii.gz")
     obj = ndimage.binary_erosion(ref > 0.3 * ref.max(), iterations=1)
     errs = {}
-    for name, extra in [("intensity", []), ("no-intensity", ["--no-intensity"])]:
+    for name, extra in [("intensity", []), ("offset", ["--intensity-model", "offset"]),
+                        ("no-intensity", ["--no-intensity"])]:
         out = f"{work}/{name}"
         run([exe, "--ref", f"{work}/ref.nii.gz", "--flo", f"{work}/flo.nii.gz", "--out", out, "--quiet"] + extra)
         field, _ = read_field(f"{out}/displacement.nii.gz")
         e = np.linalg.norm(field[obj] - u[obj], axis=-1)
         errs[name] = e.mean()
         print(f"real T1 ({name}): EPE mean {e.mean():.3f} p95 {np.percentile(e, 95):.3f} max {e.max():.3f} mm")
-    check(errs["intensity"] < 1.0, f"real T1 with bias: mean EPE {errs['intensity']:.3f} < 1.0 mm")
-    check(errs["intensity"] < errs["no-intensity"], "intensity dimension helps with the bias")
+    for name in ["intensity", "offset"]:
+        check(errs[name] < 1.0, f"real T1 with bias ({name}): mean EPE {errs[name]:.3f} < 1.0 mm")
+        check(errs[name] < 0.5 * errs["no-intensity"], f"intensity dimension ({name}) helps with the bias")
 
 
 def badinput(exe, work):
