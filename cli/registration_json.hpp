@@ -21,6 +21,7 @@ inline nlohmann::json registrationOptionsJson(const RegistrationOptions& o) {
           {"pyramid_smoothing", o.pyramid_smoothing},
           {"final_smoothing_mm", o.final_smoothing_mm},
           {"pcg_max_iterations", o.pcg_max_iterations},
+          {"pcg_relative_tolerance", o.pcg_relative_tolerance},
           {"direct_max_unknowns", o.direct_max_unknowns}};
 }
 

@@ -56,7 +56,8 @@ struct RegistrationOptions {
   // (docs/registration.md) and arteria-register defaults to it. Offset stays the library
   // default because a gain times the image is edge-shaped where the image is, so it can
   // trade with edge position when a synthetic template is registered to an image (the
-  // static segmentation's edge placement: 0.27 → 0.49 mm with Gain).
+  // static segmentation's edge placement: on its noisy biased ball 0.49 mm mean surface
+  // error with Gain, against the test's 0.26 mm bound that Offset meets).
   IntensityModel intensity_model = IntensityModel::Offset;
   // Relative weight of the Laplacian on s against the one on u, in the scaled unknowns
   // (s is scaled by the RMS gradient so that 1 intensity-unit-per-gradient counts as
@@ -79,7 +80,10 @@ struct RegistrationOptions {
   LinearSolver solver = LinearSolver::Auto;
   int direct_max_unknowns = 0;
   int pcg_max_iterations = 40;
-  double pcg_relative_tolerance = 1e-3;
+  // Inexact Gauss-Newton: each step is solved to this relative residual. 10⁻² instead of
+  // 10⁻³ halves the PCG iterations and moves the bench fields by < 0.001 mm (the
+  // linearisation error of a step is far larger than 1 %).
+  double pcg_relative_tolerance = 1e-2;
   PcgPreconditioner preconditioner = PcgPreconditioner::Multigrid;
   // Block Gauss-Seidel sweeps before and after each coarse correction of the V-cycle.
   int multigrid_sweeps = 1;
