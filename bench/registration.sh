@@ -6,7 +6,8 @@
 # object voxels (mm), Dice of the warped label, % det J ≤ 0, wall time, peak memory.
 #
 # usage: bench/registration.sh BUILD_DIR [WORK_DIR] [SIZES] [PEERS]
-#   SIZES default "64 128"; PEERS default "elastix-ssd elastix-mi plastimatch dipy"
+#   SIZES default "64 128"; PEERS default "elastix-ssd elastix-mi plastimatch dipy"; also
+#   arteria-offset (arteria-register --intensity-model offset)
 # The machine may be shared: times are wall clock of one run each, measured in the same
 # session, so compare ratios rather than absolute seconds.
 set -euo pipefail
@@ -77,6 +78,10 @@ for n in $sizes; do
       rm -rf "$out" && mkdir -p "$out"
       case $peer in
         none) continue ;;
+        arteria-offset)  # the additive intensity offset instead of the default gain
+          read -r s m u < <(timed "$out/run.log" "$reg" --ref "$d/ref.nii.gz" --flo "$d/flo.nii.gz" --out "$out/run" --quiet --intensity-model offset) || continue
+          field=$out/run/displacement.nii.gz
+          ;;
         elastix-ssd | elastix-mi)
           metric=AdvancedMeanSquares
           [ $peer = elastix-mi ] && metric=AdvancedMattesMutualInformation
