@@ -21,7 +21,7 @@ mpi() { mpirun --allow-run-as-root --oversubscribe --mca mpi_yield_when_idle 1 -
 
 load
 echo "== filter overhead: n = 10^6 state entries, p = 10 (11 particles), one thread, CPU time"
-for run in "stencil 200" "stencil 1000" "elements 4"; do
+for run in "stencil 200" "stencil 1000" "elements 10"; do
   read -r model sweeps <<<"$run"
   line=$("$exe" --mode overhead --model "$model" --n 1000000 --p 10 --sweeps "$sweeps" --steps 3)
   echo "   $line"
