@@ -114,6 +114,15 @@ int main(int argc, char** argv) {
   app.add_option("--grid-start", reg.grid_start, "Frame registration first control grid spacing (mm; negative: voxels)");
   app.add_option("--grid-final", reg.grid_final, "Frame registration final control grid spacing (mm; negative: voxels)");
   app.add_flag("--no-intensity", no_intensity, "Switch the intensity dimension off (all registrations)");
+  std::string frame_intensity = "offset", template_intensity = "offset";
+  app.add_option("--intensity-model", frame_intensity,
+                 "Intensity dimension of the frame registrations: offset (additive) or gain (relative)")
+      ->check(CLI::IsMember({"gain", "offset"}))
+      ->capture_default_str();
+  app.add_option("--template-intensity-model", template_intensity,
+                 "The same for the template registration")
+      ->check(CLI::IsMember({"gain", "offset"}))
+      ->capture_default_str();
   app.add_flag("--chain-frames", options.chain_frames,
                "Start each frame's registration from its neighbour's (the series helper)");
   bool template_full = false;
@@ -151,6 +160,10 @@ int main(int argc, char** argv) {
       throw InvalidOption("--cylinder", "give --cylinder, --template-image with --template-mesh, "
                                         "or --static with --seed");
     options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
+    options.frame_registration.intensity_model =
+        frame_intensity == "gain" ? IntensityModel::Gain : IntensityModel::Offset;
+    options.template_registration.intensity_model =
+        template_intensity == "gain" ? IntensityModel::Gain : IntensityModel::Offset;
     options.template_radial_only = !template_full;
     options.frames_radial_only = !frames_full;
     refine.enabled = !no_refine;

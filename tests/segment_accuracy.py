@@ -63,6 +63,8 @@ def main():
     ap.add_argument("--seg", required=True)
     ap.add_argument("--max-mean-error", type=float)
     ap.add_argument("--max-amplitude-error", type=float, help="relative, per region")
+    ap.add_argument("--max-strapped-amplitude-error", type=float,
+                    help="relative, for the strapped regions instead of --max-amplitude-error")
     ap.add_argument("--max-frame-ratio", type=float, help="worst frame mean / overall mean")
     ap.add_argument("--in-slices", action="store_true",
                     help="also score only vertices within half a slice thickness of a slice centre")
@@ -120,7 +122,7 @@ def main():
         seg_r = r_all[:, mask].mean(axis=1)
         tru_r = r_true[:, mask].mean(axis=1)
         a_seg, a_true = np.ptp(seg_r), np.ptp(tru_r)
-        regions.append({"index": reg["index"], "vertices": int(mask.sum()),
+        regions.append({"index": reg["index"], "strapped": bool(reg["strapped"]), "vertices": int(mask.sum()),
                         "amplitude_mm": float(a_seg), "truth_amplitude_mm": float(a_true),
                         "relative_error": float(abs(a_seg - a_true) / a_true)})
     report = {"frames": frames, "nodes": nodes, "mean_abs_radial_error_mm": mean_error,
@@ -146,7 +148,10 @@ def main():
         problems.append(f"worst frame {frame_means.max():.4f} mm > {args.max_frame_ratio} x mean")
     if args.max_amplitude_error is not None:
         for reg in regions:
-            if reg["relative_error"] > args.max_amplitude_error:
+            bound = args.max_amplitude_error
+            if reg["strapped"] and args.max_strapped_amplitude_error is not None:
+                bound = args.max_strapped_amplitude_error
+            if reg["relative_error"] > bound:
                 problems.append(f"region {reg['index']}: amplitude {reg['amplitude_mm']:.4f} mm vs "
                                 f"truth {reg['truth_amplitude_mm']:.4f} mm")
     if not regions:
