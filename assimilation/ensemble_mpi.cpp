@@ -2,33 +2,25 @@
 
 #include "core/error.hpp"
 
-#include <algorithm>
-#include <chrono>
 #include <string>
-#include <thread>
 
 namespace arteria::assimilation {
 
 namespace {
 
 enum Command : int { kPropagate = 1, kStop = 2 };
-enum Tag : int { kMessageTag = 7, kInputTag = 8, kStateTag = 9, kObservationTag = 10 };
+constexpr int kMessageTag = 7;
 
-// Lets pending transfers move (OpenMPI progresses large messages only inside MPI calls);
-// true when all are complete. MPI_REQUEST_NULL entries count as complete.
-bool testAll(std::vector<MPI_Request>& requests) {
-  int done = 1;
-  if (!requests.empty())
-    MPI_Testall(static_cast<int>(requests.size()), requests.data(), &done, MPI_STATUSES_IGNORE);
-  return done != 0;
-}
-
-// Waits for every request, testing every 50 µs instead of spinning: a waiting worker (e.g.
-// during rank 0's filter algebra, or for rank 0's extra particle) leaves its core to
-// rank 0's threads, which matters when ranks and cores are as many.
-void waitAll(std::vector<MPI_Request>& requests) {
-  while (!testAll(requests)) std::this_thread::sleep_for(std::chrono::microseconds(50));
-}
+// Counts of whole particles: a contiguous type of one column, so that counts stay small
+// integers however long a state is (10⁷ entries × 300 particles would overflow int).
+struct ColumnType {
+  MPI_Datatype type = MPI_DATATYPE_NULL;
+  explicit ColumnType(int length) {
+    MPI_Type_contiguous(length, MPI_DOUBLE, &type);
+    MPI_Type_commit(&type);
+  }
+  ~ColumnType() { MPI_Type_free(&type); }
+};
 
 }  // namespace
 
@@ -49,16 +41,10 @@ MpiEnsemble::~MpiEnsemble() {
   MPI_Comm_free(&comm_);
 }
 
-void MpiEnsemble::broadcastHeader(double (&header)[6]) {
-  std::vector<MPI_Request> request(1);
-  MPI_Ibcast(header, 6, MPI_DOUBLE, 0, comm_, request.data());
-  waitAll(request);
-}
-
 void MpiEnsemble::shutdown() {
   if (rank_ != 0 || stopped_) return;
   double header[6] = {kStop, 0, 0, 0, 0, 0};
-  broadcastHeader(header);
+  MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
   stopped_ = true;
 }
 
@@ -73,7 +59,7 @@ void MpiEnsemble::propagate(double t0, double t1, Eigen::MatrixXd& states,
                                        std::to_string(states.cols()) + " particles");
   double header[6] = {kPropagate, t0, t1, double(states.rows()), double(states.cols()),
                       double(m)};
-  broadcastHeader(header);
+  MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
   round(t0, t1, static_cast<int>(states.rows()), static_cast<int>(states.cols()), m, &states,
         observations);
 }
@@ -82,109 +68,52 @@ void MpiEnsemble::serve() {
   if (rank_ == 0) throw InvalidInput("MPI ensemble", "serve() is for ranks other than 0");
   for (;;) {
     double header[6];
-    broadcastHeader(header);
+    MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
     if (static_cast<int>(header[0]) == kStop) return;
     round(header[1], header[2], static_cast<int>(header[3]), static_cast<int>(header[4]),
           static_cast<int>(header[5]), nullptr, nullptr);
   }
 }
 
-// Particles travel one message each, so that transfers overlap the model runs: a worker
-// starts on its first particle as soon as that one has arrived and sends each result as
-// soon as it is done; rank 0 lets the transfers progress between its own particles. Every
-// message is exchanged even after a model failure (with whatever the buffer holds), so
-// that the round always ends and the statuses can be compared.
 void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::MatrixXd* states,
                         Eigen::MatrixXd* observations) {
   std::vector<int> counts(size_), firsts(size_);
   for (int k = 0; k < size_; ++k) std::tie(firsts[k], counts[k]) = block(r, size_, k);
   const int mine = counts[rank_];
   const bool root = rank_ == 0;
-  const auto N = static_cast<std::size_t>(n), M = static_cast<std::size_t>(m);
 
+  ColumnType state_type(n);
   Eigen::MatrixXd local_x, local_z;
   double* x = nullptr;
   double* z = nullptr;
   if (root) {
     x = states->data();  // rank 0's block is the first columns, used in place
     z = m > 0 ? observations->data() : nullptr;
+    MPI_Scatterv(x, counts.data(), firsts.data(), state_type.type, MPI_IN_PLACE, mine,
+                 state_type.type, 0, comm_);
   } else {
     local_x.resize(n, mine);
     local_z.resize(m, mine);
     x = local_x.data();
     z = local_z.data();
+    MPI_Scatterv(nullptr, nullptr, nullptr, state_type.type, x, mine, state_type.type, 0, comm_);
   }
-
-  std::vector<MPI_Request> inputs, results;
-  bool results_posted = false;
-  auto postResults = [&] {  // rank 0, once the inputs have left: receive into the same columns
-    for (int k = 1; k < size_; ++k)
-      for (int i = firsts[k]; i < firsts[k] + counts[k]; ++i) {
-        results.emplace_back();
-        MPI_Irecv(x + i * N, n, MPI_DOUBLE, k, kStateTag, comm_, &results.back());
-        if (m > 0) {
-          results.emplace_back();
-          MPI_Irecv(z + i * M, m, MPI_DOUBLE, k, kObservationTag, comm_, &results.back());
-        }
-      }
-    results_posted = true;
-  };
-  auto progress = [&] {
-    if (!root) return;
-    if (!results_posted && testAll(inputs)) postResults();
-    if (results_posted) testAll(results);
-  };
-  if (root) {
-    inputs.resize(static_cast<std::size_t>(r - mine));
-    for (int i = mine; i < r; ++i) {
-      const int owner = static_cast<int>(std::upper_bound(firsts.begin(), firsts.end(), i) -
-                                         firsts.begin()) - 1;
-      MPI_Isend(x + i * N, n, MPI_DOUBLE, owner, kInputTag, comm_, &inputs[i - mine]);
-    }
-  } else {
-    inputs.resize(static_cast<std::size_t>(mine));
-    for (int i = 0; i < mine; ++i)
-      MPI_Irecv(x + i * N, n, MPI_DOUBLE, 0, kInputTag, comm_, &inputs[i]);
-  }
-  results.reserve(2 * static_cast<std::size_t>(root ? r - mine : mine));
 
   int status = 0;
   std::string message;
   try {
-    ensureInstances(factory_, models_, static_cast<std::size_t>(mine), N);
+    ensureInstances(factory_, models_, static_cast<std::size_t>(mine), static_cast<std::size_t>(n));
+    for (int i = 0; i < mine; ++i)
+      propagateParticle(*models_[i], t0, t1,
+                        {x + static_cast<std::size_t>(i) * n, static_cast<std::size_t>(n)},
+                        m > 0 ? std::span<double>(z + static_cast<std::size_t>(i) * m,
+                                                  static_cast<std::size_t>(m))
+                              : std::span<double>{});
+    local_runs_ += mine;
   } catch (const std::exception& e) {
     status = 1;
     message = e.what();
   }
-  for (int i = 0; i < mine; ++i) {
-    if (!root) {
-      std::vector<MPI_Request> input{inputs[i]};
-      waitAll(input);
-      inputs[i] = input[0];
-    }
-    if (status == 0) {
-      try {
-        propagateParticle(*models_[i], t0, t1, {x + i * N, N},
-                          m > 0 ? std::span<double>(z + i * M, M) : std::span<double>{});
-        ++local_runs_;
-      } catch (const std::exception& e) {
-        status = 1;
-        message = e.what();
-      }
-    }
-    if (!root) {
-      results.emplace_back();
-      MPI_Isend(x + i * N, n, MPI_DOUBLE, 0, kStateTag, comm_, &results.back());
-      if (m > 0) {
-        results.emplace_back();
-        MPI_Isend(z + i * M, m, MPI_DOUBLE, 0, kObservationTag, comm_, &results.back());
-      }
-    }
-    progress();
-  }
-  waitAll(inputs);
-  if (root && !results_posted) postResults();
-  waitAll(results);
 
   std::vector<int> statuses(size_);
   MPI_Allgather(&status, 1, MPI_INT, statuses.data(), 1, MPI_INT, comm_);
@@ -214,6 +143,20 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
     throw Error("MPI ensemble: particle propagation failed: " + report);
   }
 
+  if (root)
+    MPI_Gatherv(MPI_IN_PLACE, mine, state_type.type, x, counts.data(), firsts.data(),
+                state_type.type, 0, comm_);
+  else
+    MPI_Gatherv(x, mine, state_type.type, nullptr, nullptr, nullptr, state_type.type, 0, comm_);
+  if (m > 0) {
+    ColumnType observation_type(m);
+    if (root)
+      MPI_Gatherv(MPI_IN_PLACE, mine, observation_type.type, z, counts.data(), firsts.data(),
+                  observation_type.type, 0, comm_);
+    else
+      MPI_Gatherv(z, mine, observation_type.type, nullptr, nullptr, nullptr,
+                  observation_type.type, 0, comm_);
+  }
 }
 
 }  // namespace arteria::assimilation

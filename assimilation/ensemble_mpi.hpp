@@ -1,7 +1,5 @@
 // The MPI ensemble engine: particles spread over the ranks of a communicator in contiguous
-// blocks (rank 0 takes the first and runs them too), the filter algebra on rank 0. Each
-// particle's state travels as its own message (n doubles, n < 2³¹), to its rank and back,
-// so that the transfers overlap the model runs instead of preceding and following them.
+// blocks (rank 0 takes the first), states sent with MPI, the filter algebra on rank 0.
 // Built when ARTERIA_WITH_MPI is on and MPI is found (ARTERIA_HAVE_MPI is then defined).
 //
 // Usage, on every rank after MPI_Init:
@@ -52,8 +50,6 @@ class MpiEnsemble final : public Ensemble {
   static std::pair<int, int> block(int r, int ranks, int rank);
 
  private:
-  // The 6-double command header from rank 0, waited for without spinning.
-  void broadcastHeader(double (&header)[6]);
   // One propagate round seen from this rank; the header has been broadcast.
   void round(double t0, double t1, int n, int r, int m, Eigen::MatrixXd* states,
              Eigen::MatrixXd* observations);
