@@ -18,6 +18,25 @@ MrImageOptions oneFrame() {
   return o;
 }
 
+// Brute force: the mean of tissueSignal over a voxel's n × n in-plane times nt through-plane
+// sub-sample centres (slice thickness `thickness_mm`); `cells`: each seen through its cell,
+// as the renderer's sub-samples are, else as a point.
+double voxelAverage(const TubeModel& m, const MrImageOptions& o, const ImageGeometry& g, int i, int j,
+                    int k, int n, int nt, double thickness_mm, bool cells) {
+  const Mat3 a = g.indexToPhysicalMatrix();
+  const Vec3 normal = g.direction.col(2);
+  const std::array<Vec3, 3> cell = {a.col(0) / n, a.col(1) / n, normal * (thickness_mm / nt)};
+  double sum = 0;
+  for (int c = 0; c < nt; ++c)
+    for (int b = 0; b < n; ++b)
+      for (int q = 0; q < n; ++q) {
+        const Vec3 x = g.indexToPhysical(Vec3(i, j, k)) + a * Vec3((q + 0.5) / n - 0.5, (b + 0.5) / n - 0.5, 0) +
+                       normal * (((c + 0.5) / nt - 0.5) * thickness_mm);
+        sum += cells ? tissueSignal(m, o, x, 0.0, cell) : tissueSignal(m, o, x, 0.0);
+      }
+  return sum / (n * n * nt);
+}
+
 TEST(Random, StreamsAreReproducibleAndIndependent) {
   Random a(7, 1, 3), b(7, 1, 3), c(7, 1, 4);
   for (int i = 0; i < 100; ++i) {
@@ -95,25 +114,13 @@ TEST(MrImage, VoxelsAverageTheirSupportEvenWhenBentAndOblique) {
   const ImageSeries cine = renderCine(m, o, 1);
   const ImageF& f = cine.frames[0];
   const ImageGeometry& g = f.geometry;
-  const Mat3 a = g.indexToPhysicalMatrix();
   const int nt = static_cast<int>(std::ceil(3.0 / o.through_plane_step_mm));
-  const std::array<Vec3, 3> cell = {a.col(0) / 3, a.col(1) / 3, g.direction.col(2) * (3.0 / nt)};
   int differing = 0;
   double worst = 0;
   for (int k = 0; k < 12; ++k)
     for (int j = 0; j < 36; ++j)
       for (int i = 0; i < 36; ++i) {
-        double sum = 0;
-        int n = 0;
-        for (int c = 0; c < nt; ++c)
-          for (int b = 0; b < 3; ++b)
-            for (int q = 0; q < 3; ++q, ++n) {
-              const Vec3 x = g.indexToPhysical(Vec3(i, j, k)) +
-                             a * Vec3((q + 0.5) / 3 - 0.5, (b + 0.5) / 3 - 0.5, 0) +
-                             g.direction.col(2) * (((c + 0.5) / nt - 0.5) * 3.0);
-              sum += tissueSignal(m, o, x, 0.0, cell);
-            }
-        const double d = std::abs(f.at(i, j, k) - sum / n);
+        const double d = std::abs(f.at(i, j, k) - voxelAverage(m, o, g, i, j, k, 3, nt, 3.0, true));
         worst = std::max(worst, d);
         differing += d > 2e-3;
       }
@@ -138,21 +145,10 @@ TEST(MrImage, PartialVolumeIsTheTissueShareOfTheVoxel) {
   const ImageSeries cine = renderCine(m, o, 1);
   const ImageF& f = cine.frames[0];
   const ImageGeometry& g = f.geometry;
-  const Mat3 a = g.indexToPhysicalMatrix();
   // In-plane n x n points, through the slice the renderer's own steps (the slice lies in
   // the collar, whose radius changes along the axis).
   const int nt = static_cast<int>(std::ceil(3.0 / o.through_plane_step_mm));
-  const auto average = [&](int i, int j, int n) {
-    double sum = 0;
-    for (int c = 0; c < nt; ++c)
-      for (int b = 0; b < n; ++b)
-        for (int q = 0; q < n; ++q)
-          sum += tissueSignal(m, o,
-                              g.indexToPhysical(Vec3(i, j, 0)) + a * Vec3((q + 0.5) / n - 0.5, (b + 0.5) / n - 0.5, 0) +
-                                  g.direction.col(2) * (((c + 0.5) / nt - 0.5) * 3.0),
-                              0.0);
-    return sum / (n * n * nt);
-  };
+  const auto average = [&](int i, int j, int n) { return voxelAverage(m, o, g, i, j, 0, n, nt, 3.0, false); };
   double worst_filtered = 0, worst_points = 0, sum_filtered = 0, sum_points = 0;
   int edge_voxels = 0;
   for (int j = 0; j < 20; ++j)
