@@ -33,6 +33,9 @@ $py "$root/scripts/phantom_regions.py" regions "$out/phantom/truth.json" "$out/s
   --region-file "$out/regions.csv" --model wall --out "$out/estimate"
 
 echo
-$py "$root/scripts/phantom_regions.py" compare "$out/phantom/truth.json" "$out/estimate/summary.json"
+$py "$root/scripts/phantom_regions.py" compare "$out/phantom/truth.json" "$out/estimate/summary.json" \
+  --pv-summary "$out/pvtest/summary.json"
 echo
-echo "results in $out: segment/overlay/*.png, estimate/estimation.png, pvtest/"
+echo "plots: $out/estimate/estimation.png (E per region against time)"
+echo "       $out/segment/overlay/*.png (surfaces on the images, every frame)"
+echo "       $out/pvtest/pv_fit.png, $out/pvtest/pv_modulus.png (pressure-volume reference)"

@@ -33,16 +33,22 @@ def regions(truth_path, surfaces_path, out_path):
     return 0
 
 
-def compare(truth_path, summary_path, max_error):
+def compare(truth_path, summary_path, max_error, pv_summary_path=None):
     truth = json.load(open(truth_path))["regions"]
     est = json.load(open(summary_path))["regions"]
-    print("region   E estimated [MPa]   2-sd band [MPa]     E true [MPa]   error")
+    # The pressure-volume test is of the bare tube's material (arteria-pvtest's E at 47 mmHg):
+    # the reference for the regions without a strap; a strapped region has none.
+    pv = json.load(open(pv_summary_path))["E_at_MPa"] if pv_summary_path else None
+    print("region   E estimated [MPa]   2-sd band [MPa]     E true [MPa]   error" +
+          ("   E P-V test [MPa]" if pv is not None else ""))
     worst = 0.0
     for r, t in zip(est, truth):
         lo, hi = r["E_2sd_band_MPa"]
         err = r["E_MPa"] / t["E_MPa"] - 1
         worst = max(worst, abs(err))
-        print(f"{r['region']:6d}   {r['E_MPa']:17.3f}   [{lo:6.3f}, {hi:6.3f}]   {t['E_MPa']:12.3f}   {100 * err:+5.1f}%")
+        pv_cell = "" if pv is None else f"   {'(strapped)' if t['strapped'] else f'{pv:.3f}':>16}"
+        print(f"{r['region']:6d}   {r['E_MPa']:17.3f}   [{lo:6.3f}, {hi:6.3f}]   {t['E_MPa']:12.3f}   "
+              f"{100 * err:+5.1f}%{pv_cell}")
     if max_error is None:
         return 0
     stiffest_true = max(range(len(truth)), key=lambda i: truth[i]["E_MPa"])
@@ -62,10 +68,11 @@ def main():
     b = sub.add_parser("compare")
     b.add_argument("truth"), b.add_argument("summary")
     b.add_argument("--max-error", type=float)
+    b.add_argument("--pv-summary", help="arteria-pvtest's summary.json: a column with its E")
     args = ap.parse_args()
     if args.cmd == "regions":
         return regions(args.truth, args.surfaces, args.out)
-    return compare(args.truth, args.summary, args.max_error)
+    return compare(args.truth, args.summary, args.max_error, args.pv_summary)
 
 
 if __name__ == "__main__":
