@@ -92,7 +92,7 @@ int main(int argc, char** argv) {
   std::string intensity_model = "gain";
   app.add_option("--intensity-model", intensity_model,
                  "gain (smooth relative gain, for multiplicative bias) or offset (additive)")
-      ->check(CLI::IsMember({"gain", "offset"}))
+      ->check(CLI::IsMember(cli::kIntensityModelNames))
       ->capture_default_str();
   app.add_option("--ref-mask", ref_mask, "Mask on R's grid (non-zero = use)")->check(CLI::ExistingFile);
   app.add_option("--flo-mask", flo_mask, "Mask on F's grid (non-zero = use)")->check(CLI::ExistingFile);
@@ -161,7 +161,7 @@ int main(int argc, char** argv) {
     if (ref.empty() || flo.empty()) throw InvalidOption("--ref/--flo", "both are required");
     if (common.out.empty()) throw InvalidOption("--out", "is required");
     options.intensity = !no_intensity;
-    options.intensity_model = intensity_model == "gain" ? IntensityModel::Gain : IntensityModel::Offset;
+    options.intensity_model = cli::intensityModelFromName(intensity_model);
     if (const std::string msg = options.validate(); !msg.empty())
       throw InvalidOption("registration", msg);
     // Read and check everything before the output directory is touched.

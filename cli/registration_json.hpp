@@ -1,6 +1,10 @@
 // The registration options as the tools record them in config.json (every effective
-// option, one key each), shared by arteria-register and arteria-segment.
+// option, one key each) and the intensity models' names, shared by arteria-register and
+// arteria-segment.
 #pragma once
+
+#include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -8,12 +12,20 @@
 
 namespace arteria::cli {
 
+// The intensity models' names on the command line and in config.json.
+inline const std::vector<std::string> kIntensityModelNames{"gain", "offset"};
+inline const char* intensityModelName(IntensityModel m) { return m == IntensityModel::Gain ? "gain" : "offset"; }
+// `name` as checked by the option ("gain" or "offset").
+inline IntensityModel intensityModelFromName(const std::string& name) {
+  return name == "gain" ? IntensityModel::Gain : IntensityModel::Offset;
+}
+
 inline nlohmann::json registrationOptionsJson(const RegistrationOptions& o) {
   return {{"lambda", o.lambda},
           {"grid_start", o.grid_start},
           {"grid_final", o.grid_final},
           {"intensity", o.intensity},
-          {"intensity_model", o.intensity_model == IntensityModel::Gain ? "gain" : "offset"},
+          {"intensity_model", intensityModelName(o.intensity_model)},
           {"intensity_smoothness", o.intensity_smoothness},
           {"tolerance_mm", o.tolerance_mm},
           {"objective_tolerance", o.objective_tolerance},

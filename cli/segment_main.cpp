@@ -117,11 +117,11 @@ int main(int argc, char** argv) {
   std::string frame_intensity = "offset", template_intensity = "offset";
   app.add_option("--intensity-model", frame_intensity,
                  "Intensity dimension of the frame registrations: offset (additive) or gain (relative)")
-      ->check(CLI::IsMember({"gain", "offset"}))
+      ->check(CLI::IsMember(cli::kIntensityModelNames))
       ->capture_default_str();
   app.add_option("--template-intensity-model", template_intensity,
                  "The same for the template registration")
-      ->check(CLI::IsMember({"gain", "offset"}))
+      ->check(CLI::IsMember(cli::kIntensityModelNames))
       ->capture_default_str();
   app.add_flag("--chain-frames", options.chain_frames,
                "Start each frame's registration from its neighbour's (the series helper)");
@@ -160,10 +160,8 @@ int main(int argc, char** argv) {
       throw InvalidOption("--cylinder", "give --cylinder, --template-image with --template-mesh, "
                                         "or --static with --seed");
     options.frame_registration.intensity = options.template_registration.intensity = !no_intensity;
-    options.frame_registration.intensity_model =
-        frame_intensity == "gain" ? IntensityModel::Gain : IntensityModel::Offset;
-    options.template_registration.intensity_model =
-        template_intensity == "gain" ? IntensityModel::Gain : IntensityModel::Offset;
+    options.frame_registration.intensity_model = cli::intensityModelFromName(frame_intensity);
+    options.template_registration.intensity_model = cli::intensityModelFromName(template_intensity);
     options.template_radial_only = !template_full;
     options.frames_radial_only = !frames_full;
     refine.enabled = !no_refine;
