@@ -1,7 +1,6 @@
 #include "core/csv.hpp"
 
 #include <algorithm>
-#include <cctype>
 #include <cmath>
 
 #include "core/detail_mesh_io.hpp"
@@ -10,12 +9,6 @@
 namespace arteria {
 
 namespace {
-
-std::string lower(std::string_view s) {
-  std::string out(s);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return out;
-}
 
 std::vector<std::string> splitFields(std::string_view line) {
   std::vector<std::string> fields;
@@ -32,9 +25,9 @@ std::vector<std::string> splitFields(std::string_view line) {
 bool parseCsvNumber(std::string_view text, double& out) { return detail::parseNumber(text, out); }
 
 int CsvTable::column(std::string_view name) const {
-  const std::string wanted = lower(name);
+  const std::string wanted = detail::lowerAscii(name);
   for (std::size_t i = 0; i < header.size(); ++i)
-    if (lower(header[i]) == wanted) return static_cast<int>(i);
+    if (detail::lowerAscii(header[i]) == wanted) return static_cast<int>(i);
   return -1;
 }
 

@@ -6,6 +6,7 @@
 // with the selection rules documented in core/mesh_io.hpp. `file` is only used in messages.
 #pragma once
 
+#include <cctype>
 #include <bit>
 #include <charconv>
 #include <cstdint>
@@ -90,6 +91,13 @@ inline std::string_view trim(std::string_view s) {
   while (!s.empty() && isSpace(s.front())) s.remove_prefix(1);
   while (!s.empty() && isSpace(s.back())) s.remove_suffix(1);
   return s;
+}
+
+// ASCII lower case (names, keywords, extensions: case-insensitive matching).
+inline std::string lowerAscii(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
 }
 
 // Whole-token numeric parse ("1.5", "-3", "nan", "1e-3"); false on anything else.

@@ -170,11 +170,7 @@ namespace {
 using detail::CellSoup;
 namespace fs = std::filesystem;
 
-std::string lowerExtension(const fs::path& path) {
-  std::string ext = path.extension().string();
-  for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return ext;
-}
+std::string lowerExtension(const fs::path& path) { return detail::lowerAscii(path.extension().string()); }
 
 CellSoup parseByExtension(const fs::path& path, bool surface) {
   const std::string ext = lowerExtension(path);

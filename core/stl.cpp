@@ -74,9 +74,7 @@ CellSoup parseAscii(std::string_view s, const fs::path& file) {
     while (pos < s.size() && isSpace(s[pos])) ++pos;
     const std::size_t start = pos;
     while (pos < s.size() && !isSpace(s[pos])) ++pos;
-    std::string t(s.substr(start, pos - start));
-    for (auto& c : t) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return t;
+    return lowerAscii(s.substr(start, pos - start));
   };
   auto skipLine = [&]() {
     while (pos < s.size() && s[pos] != '\n') ++pos;
@@ -124,9 +122,7 @@ CellSoup parseAscii(std::string_view s, const fs::path& file) {
 bool startsWithSolid(std::string_view s) {
   while (!s.empty() && isSpace(s.front())) s.remove_prefix(1);
   if (s.size() < 5) return false;
-  std::string head(s.substr(0, 5));
-  for (auto& c : head) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return head == "solid";
+  return lowerAscii(s.substr(0, 5)) == "solid";
 }
 
 // Binary files may start with "solid" too; real ASCII has no NUL bytes and says "facet"
