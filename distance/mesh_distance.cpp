@@ -378,6 +378,8 @@ void buildBvh(SignedDistanceField::Impl& impl) {
   impl.pairs.clear();
   impl.pairs.reserve(nt / leaf + 2);
   impl.pairs.emplace_back();                      // the root and an unused partner
+  impl.pair_parent.assign(1, -1);
+  impl.leaf_of.resize(nt);
   std::vector<std::array<Vec3, 2>> node_box(2);   // double boxes, for the winding radii
   std::vector<std::array<int, 2>> node_range(2);  // packed triangles under each node
   auto build = [&](auto&& self, int index, int begin, int end, int depth) -> void {
@@ -398,11 +400,13 @@ void buildBvh(SignedDistanceField::Impl& impl) {
     if (end - begin <= leaf) {
       node().first = begin;
       node().count = end - begin;
+      std::fill(impl.leaf_of.begin() + begin, impl.leaf_of.begin() + end, index);
       return;
     }
     const int mid = splitPosition(begin, end, clo, chi, depth);
     const int child = 2 * static_cast<int>(impl.pairs.size());
     impl.pairs.emplace_back();
+    impl.pair_parent.push_back(index);
     node_box.resize(child + 2);
     node_range.resize(child + 2);
     node().first = child;
@@ -532,6 +536,47 @@ struct ClosestSearch {
       best.squared_distance = r.squared_distance;
       best.triangle = t.id;
       best.local = r;
+    }
+  }
+  // The subtree under node `start`: nearest child first; the farther one waits on the stack
+  // with its lower bound, and is dropped when popped if the bound has shrunk below it
+  // meanwhile.
+  void descend(int start) {
+    const BvhNode& s = f.node(start);
+    if (boxDistanceSquared(s, p) > best.squared_distance) return;
+    if (s.count > 0 && discDistanceSquared(f.discs[start], p, p_scale) > best.squared_distance)
+      return;
+    struct Pending {
+      int node;
+      double d2;
+    };
+    Pending stack[128];
+    int top = 0;
+    int current = start;
+    for (;;) {
+      const BvhNode& n = f.node(current);
+      if (n.count > 0) {
+        for (int i = n.first; i < n.first + n.count; ++i) consider(i);
+      } else {
+        const BvhNodePair& children = f.pairs[static_cast<std::size_t>(n.first) >> 1];
+        double dl = boxDistanceSquared(children.node[0], p),
+               dr = boxDistanceSquared(children.node[1], p);
+        // The disc only where the box did not prune already.
+        if (dl <= best.squared_distance && children.node[0].count > 0)
+          dl = std::max(dl, discDistanceSquared(f.discs[n.first], p, p_scale));
+        if (dr <= best.squared_distance && children.node[1].count > 0)
+          dr = std::max(dr, discDistanceSquared(f.discs[n.first + 1], p, p_scale));
+        const bool left_first = dl <= dr;
+        const double dn = left_first ? dl : dr, df = left_first ? dr : dl;
+        if (dn <= best.squared_distance) {
+          if (df <= best.squared_distance) stack[top++] = {left_first ? n.first + 1 : n.first, df};
+          current = left_first ? n.first : n.first + 1;
+          continue;
+        }
+      }
+      while (top > 0 && stack[top - 1].d2 > best.squared_distance) --top;
+      if (top == 0) break;
+      current = stack[--top].node;
     }
   }
 };
@@ -813,45 +858,23 @@ ClosestHit SignedDistanceField::Impl::hitOn(const Vec3& p, int i) const {
 
 ClosestHit SignedDistanceField::Impl::closest(const Vec3& p, double max_squared, int hint) const {
   ClosestSearch search(*this, p, max_squared);
-  ClosestHit& best = search.best;
-  auto consider = [&](int i) { search.consider(i); };
-  if (hint >= 0) consider(packed_index[hint]);
-  // Nearest child first; the farther one waits on the stack with its box distance, and is
-  // dropped when popped if the bound has shrunk below it meanwhile.
-  struct Pending {
-    int node;
-    double d2;
-  };
-  Pending stack[128];
-  int top = 0;
-  int current = 0;
-  if (boxDistanceSquared(node(0), p) > best.squared_distance) return best;
-  for (;;) {
-    const BvhNode& n = node(current);
-    if (n.count > 0) {
-      for (int i = n.first; i < n.first + n.count; ++i) consider(i);
-    } else {
-      const BvhNodePair& children = pairs[static_cast<std::size_t>(n.first) >> 1];
-      double dl = boxDistanceSquared(children.node[0], p),
-             dr = boxDistanceSquared(children.node[1], p);
-      // The disc only where the box did not prune already.
-      if (dl <= best.squared_distance && children.node[0].count > 0)
-        dl = std::max(dl, discDistanceSquared(discs[n.first], p, search.p_scale));
-      if (dr <= best.squared_distance && children.node[1].count > 0)
-        dr = std::max(dr, discDistanceSquared(discs[n.first + 1], p, search.p_scale));
-      const bool left_first = dl <= dr;
-      const double dn = left_first ? dl : dr, df = left_first ? dr : dl;
-      if (dn <= best.squared_distance) {
-        if (df <= best.squared_distance) stack[top++] = {left_first ? n.first + 1 : n.first, df};
-        current = left_first ? n.first : n.first + 1;
-        continue;
-      }
-    }
-    while (top > 0 && stack[top - 1].d2 > best.squared_distance) --top;
-    if (top == 0) break;
-    current = stack[--top].node;
+  if (hint < 0) {
+    search.descend(0);
+    return search.best;
   }
-  return best;
+  // From the hint's leaf up to the root, searching each sibling subtree on the way: together
+  // with the leaf they are the whole tree, so the answer is the same as from the root. A
+  // nearby hint (the previous query's answer) makes this far cheaper than descending from the
+  // root: the leaf and its neighbouring subtrees hold the answer, and the bound it gives
+  // prunes each higher sibling with one box test.
+  const int start = packed_index[hint];
+  search.consider(start);
+  int n = leaf_of[start];
+  const BvhNode& leaf = node(n);
+  for (int i = leaf.first; i < leaf.first + leaf.count; ++i)
+    if (i != start) search.consider(i);
+  for (; n != 0; n = parent(n)) search.descend(n ^ 1);
+  return search.best;
 }
 
 double SignedDistanceField::Impl::windingExact(const Vec3& p) const {

@@ -110,15 +110,20 @@ struct SignedDistanceField::Impl {
   std::vector<TriangleBound> packed_bound;  // per packed triangle
   std::vector<NodeDisc> discs;              // per node
   std::vector<int> packed_index;            // position in `packed` per mesh cell (hints)
+  std::vector<int> leaf_of;                 // leaf node per packed triangle (hints)
+  std::vector<int> pair_parent;             // parent node of each pair's two nodes
   std::pair<Vec3, Vec3> bounds;             // exact bounding box of the surface (min, max), mm
   std::vector<WindingNode> winding_nodes;
 
   const BvhNode& node(int i) const { return pairs[static_cast<std::size_t>(i) >> 1].node[i & 1]; }
+  // The sibling of node i is i ^ 1 (the other node of its pair).
+  int parent(int i) const { return pair_parent[static_cast<std::size_t>(i) >> 1]; }
   int nodeCount() const { return static_cast<int>(2 * pairs.size()); }
 
   // Closest triangle with squared distance <= max_squared (ties: lowest cell index, so the
   // answer does not depend on traversal order or the hint). `hint` is a cell index to try
-  // first (a good upper bound speeds up pruning), or -1.
+  // first, or -1: a good upper bound speeds up pruning, and a nearby one also lets the search
+  // start at its leaf and climb to the root instead of descending from it.
   ClosestHit closest(const Vec3& p, double max_squared = std::numeric_limits<double>::infinity(),
                      int hint = -1) const;
   // Every leaf whose box and disc come within `radius` (mm) of p, in tree order.
