@@ -9,11 +9,15 @@
 namespace arteria::assimilation {
 
 DiagonalWeight::DiagonalWeight(Eigen::VectorXd diagonal) : diagonal_(std::move(diagonal)) {
-  for (Eigen::Index i = 0; i < diagonal_.size(); ++i)
-    if (!std::isfinite(diagonal_[i]) || diagonal_[i] <= 0)
+  bool any = false;
+  for (Eigen::Index i = 0; i < diagonal_.size(); ++i) {
+    if (!std::isfinite(diagonal_[i]) || diagonal_[i] < 0)
       throw InvalidInput("observation weight", "entry " + std::to_string(i) + " is " +
                                                    std::to_string(diagonal_[i]) +
-                                                   ", must be finite and > 0");
+                                                   ", must be finite and >= 0");
+    any = any || diagonal_[i] > 0;
+  }
+  if (!any) throw InvalidInput("observation weight", "every entry is 0: nothing is observed");
 }
 
 std::shared_ptr<DiagonalWeight> DiagonalWeight::fromVariance(std::size_t m, double variance) {

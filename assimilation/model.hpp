@@ -34,7 +34,8 @@ class ObservationWeight {
 // W⁻¹ = diag(w), e.g. γ times the lumped interface areas (mm²) for signed distances.
 class DiagonalWeight final : public ObservationWeight {
  public:
-  // Throws InvalidInput if an entry is not finite and > 0.
+  // Entries must be finite and ≥ 0, not all 0. A zero ignores that observation (W⁻¹ is only
+  // ever applied, never inverted), e.g. a wall node that belongs to no region.
   explicit DiagonalWeight(Eigen::VectorXd diagonal);
   // W = variance · Id, i.e. W⁻¹ = Id / variance.
   static std::shared_ptr<DiagonalWeight> fromVariance(std::size_t m, double variance);

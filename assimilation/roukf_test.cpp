@@ -251,7 +251,10 @@ TEST(Roukf, RejectsABadPrior) {
   std::string why;
   EXPECT_FALSE(t.isValid(2, &why));
   EXPECT_NE(why.find("initial"), std::string::npos);
-  EXPECT_THROW(DiagonalWeight(Eigen::Vector2d(1.0, 0.0)), InvalidInput);
+  EXPECT_THROW(DiagonalWeight(Eigen::Vector2d(1.0, -1e-9)), InvalidInput);
+  EXPECT_THROW(DiagonalWeight(Eigen::Vector2d(0.0, 0.0)), InvalidInput);
+  EXPECT_THROW(DiagonalWeight(Eigen::Vector2d(1.0, std::nan(""))), InvalidInput);
+  EXPECT_NO_THROW(DiagonalWeight(Eigen::Vector2d(1.0, 0.0)));  // the second is ignored
 }
 
 

@@ -1,5 +1,6 @@
 // arteria-estimate: wall stiffness per region from segmented surfaces and measured
 // pressures, with the ROUKF (assimilation/) driving a wall model (fsi/).
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -43,7 +44,7 @@ struct EstimateOptions {
 };
 
 // Region labels 1..K, one per node of the reference surface, from a CSV with header
-// `region` (other columns ignored).
+// `region` (other columns ignored); 0 puts a node in no region (fsi::kNoRegion).
 std::vector<int> readRegionFile(const fs::path& file, std::size_t nodes, int& regions) {
   const CsvTable t = readCsv(file);
   const int col = t.column("region");
@@ -52,14 +53,15 @@ std::vector<int> readRegionFile(const fs::path& file, std::size_t nodes, int& re
   int max_label = 0;
   for (std::size_t r = 0; r < t.rows.size(); ++r) {
     const double v = t.number(r, col);
-    if (v < 1 || v != std::floor(v) || v > 1e6)
-      throw IoError(file, "line " + std::to_string(t.line[r]) + ": region must be an integer >= 1");
-    labels.push_back(static_cast<int>(v) - 1);
+    if (v < 0 || v != std::floor(v) || v > 1e6)
+      throw IoError(file, "line " + std::to_string(t.line[r]) + ": region must be an integer >= 0");
+    labels.push_back(v == 0 ? fsi::kNoRegion : static_cast<int>(v) - 1);
     max_label = std::max(max_label, static_cast<int>(v));
   }
   if (labels.size() != nodes)
     throw InvalidInput(file.string(), std::to_string(labels.size()) + " labels for " +
                                           std::to_string(nodes) + " surface nodes");
+  if (max_label == 0) throw IoError(file, "no node has a region (every label is 0)");
   regions = max_label;
   return labels;
 }
@@ -252,6 +254,7 @@ void run(const EstimateOptions& o, const cli::CommonOptions& common) {
   writePlotPng(tool.file("estimation.png"), series, po);
 
   tool.summary["regions"] = region_json;
+  tool.summary["nodes_in_no_region"] = std::count(labels.begin(), labels.end(), fsi::kNoRegion);
   tool.summary["filter"] = {{"steps", filter.summary().steps},
                             {"analyses", filter.summary().analyses},
                             {"model_seconds", filter.summary().model_seconds},
@@ -277,7 +280,7 @@ int main(int argc, char** argv) {
   app.add_option("--pressure", o.pressure, "Pressures (pressure.csv)")->required()->check(CLI::ExistingFile);
   app.add_option("--probes", o.probes, "Probe positions x,y,z,s_mm (default: probes.csv beside --pressure)");
   auto* k = app.add_option("--regions", o.regions, "Number of wall regions (equal axial extent)");
-  app.add_option("--region-file", o.region_file, "CSV with a 'region' column (1..K), one row per node")
+  app.add_option("--region-file", o.region_file, "CSV with a 'region' column, one row per node: 1..K, or 0 for a node in no region (not moved, not observed)")
       ->excludes(k)->check(CLI::ExistingFile);
   app.add_option("--model", o.model, "Model: wall (quasi-static thin-walled tube)")->capture_default_str();
   app.add_option("--gamma", o.gamma, "Observation weight: W⁻¹ = γ M_Σ")->capture_default_str();

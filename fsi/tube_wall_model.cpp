@@ -64,6 +64,7 @@ std::shared_ptr<const TubeWallData> makeTubeWallData(TriangleMesh reference,
                                 std::to_string(reference.points.size()) + ")");
   std::vector<int> count(regions > 0 ? regions : 0, 0);
   for (int r : vertex_region) {
+    if (r == kNoRegion) continue;
     if (r < 0 || r >= regions)
       throw InvalidInput(who, "region label " + std::to_string(r) + " outside 0.." +
                                   std::to_string(regions - 1));
@@ -87,6 +88,10 @@ std::shared_ptr<const TubeWallData> makeTubeWallData(TriangleMesh reference,
   data->axis = axis ? *axis : fitAxis(reference.points);
   const auto areas = lumpedVertexAreas(reference);
   data->lumped_area_mm2 = Eigen::Map<const Eigen::VectorXd>(areas.data(), areas.size());
+  // Areas are computed on the whole wall (a node's share does not depend on its neighbours'
+  // labels); unassigned nodes then weigh nothing in the observation.
+  for (std::size_t i = 0; i < vertex_region.size(); ++i)
+    if (vertex_region[i] == kNoRegion) data->lumped_area_mm2[i] = 0.0;
   data->reference = std::move(reference);
   data->vertex_region = std::move(vertex_region);
   data->regions = regions;
@@ -191,6 +196,10 @@ std::vector<Vec3> TubeWallModel::positions(const Eigen::VectorXd& theta, double 
   const double c = (1.0 - 0.5 * o.poisson) / o.wall_thickness_mm;
   std::vector<Vec3> x(nodes());
   for (std::size_t i = 0; i < nodes(); ++i) {
+    if (data_->vertex_region[i] == kNoRegion) {
+      x[i] = data_->reference.points[i];
+      continue;
+    }
     const double dp_pa =
         kPaPerMmHg * (data_->pressure.at(t, probe_weights_[i]) - reference_pressure_[i]);
     const double e_pa = o.e0_pa * std::exp2(theta[data_->vertex_region[i]]);

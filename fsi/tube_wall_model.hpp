@@ -62,15 +62,21 @@ struct TubeWallOptions {
 
 // Shared, read-only data of all particles: the reference wall, its regions, the pressures
 // and the segmented surfaces with their distance fields (built once).
+// The region label of a node that belongs to no region: it stays on the reference wall and
+// is not observed (zero weight). For nodes whose stiffness is none of the regions', e.g. the
+// transition between a strapped and a bare region, which would otherwise bias the estimate
+// of the region they are put in.
+inline constexpr int kNoRegion = -1;
+
 struct TubeWallData {
   TriangleMesh reference;            // wall nodes at the reference time, LPS mm
-  std::vector<int> vertex_region;    // region 0..K−1 of every node
+  std::vector<int> vertex_region;    // region 0..K−1 of every node, or kNoRegion
   int regions = 0;                   // K
   Axis axis;
   PressureTable pressure;
   SurfaceSeries surfaces;            // observed surfaces (same or other topology)
   std::vector<std::shared_ptr<const SignedDistanceField>> fields;  // one per frame
-  Eigen::VectorXd lumped_area_mm2;   // M_Σ (lumped) of the reference wall, per node
+  Eigen::VectorXd lumped_area_mm2;   // M_Σ (lumped) of the reference wall, per node; 0 at kNoRegion
   TubeWallOptions options;
 };
 

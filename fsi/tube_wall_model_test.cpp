@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <random>
@@ -40,9 +41,18 @@ struct Twin {
   Eigen::VectorXd theta_true;
 };
 
+// Bands of the wall, |z − boundary| < half_width_mm around the boundaries between regions,
+// whose true stiffness is none of the regions' (θ = theta), as in the phantom's transitions.
+// `unassigned`: the estimation labels them kNoRegion; otherwise they keep their axial region.
+struct TransitionBands {
+  double half_width_mm = 0;
+  double theta = 0;
+  bool unassigned = false;
+};
+
 // Surfaces made by the model itself with θ_true, plus `noise_mm` Gaussian noise on every
 // node along the radial direction.
-Twin makeTwin(double noise_mm, std::uint64_t seed = 7) {
+Twin makeTwin(double noise_mm, std::uint64_t seed = 7, const TransitionBands* bands = nullptr) {
   TriangleMesh wall = makeTube(Vec3(1, -2, -60), Vec3(1, -2, 60), kRadius, 48, 40);
   const Axis axis{Vec3(1, -2, 0), Vec3::UnitZ()};
   auto regions = regionsByAxialExtent(wall.points, axis, kRegions);
@@ -51,14 +61,29 @@ Twin makeTwin(double noise_mm, std::uint64_t seed = 7) {
   Eigen::VectorXd theta_true(kRegions);
   theta_true << 0.0, 0.6, 1.2, -0.4;
 
+  // The generator's regions: the estimation's, plus the bands as region kRegions.
+  auto generator_regions = regions;
+  Eigen::VectorXd generator_theta = theta_true;
+  if (bands) {
+    generator_theta.conservativeResize(kRegions + 1);
+    generator_theta[kRegions] = bands->theta;
+    for (std::size_t i = 0; i < wall.points.size(); ++i)
+      for (int b = 1; b < kRegions; ++b)
+        if (std::abs(wall.points[i].z() - (-60.0 + 120.0 * b / kRegions)) < bands->half_width_mm) {
+          generator_regions[i] = kRegions;
+          if (bands->unassigned) regions[i] = kNoRegion;
+        }
+  }
+
   // A first data set with placeholder surfaces gives a model to generate the truth with.
   SurfaceSeries placeholder;
   placeholder.triangles = wall.cells;
   placeholder.points = {wall.points};
   placeholder.time_s = {0.0};
-  auto generator_data =
-      makeTubeWallData(wall, regions, kRegions, travellingWave(), placeholder, options, &axis);
-  TubeWallModel generator(generator_data, theta_true, 1.0);
+  const int generator_count = static_cast<int>(generator_theta.size());
+  auto generator_data = makeTubeWallData(wall, generator_regions, generator_count,
+                                         travellingWave(), placeholder, options, &axis);
+  TubeWallModel generator(generator_data, generator_theta, 1.0);
 
   SurfaceSeries surfaces;
   surfaces.triangles = wall.cells;
@@ -71,7 +96,7 @@ Twin makeTwin(double noise_mm, std::uint64_t seed = 7) {
   };
   for (int f = 0; f < kFrames; ++f) {
     const double t = kPeriod * f / kFrames;
-    auto points = generator.positions(theta_true, t);
+    auto points = generator.positions(generator_theta, t);
     for (auto& p : points) p += noise_mm * gaussian() * axis.radial(p).normalized();
     surfaces.points.push_back(points);
     surfaces.time_s.push_back(t);
@@ -268,6 +293,41 @@ TEST(TubeWallModel, TwinExperimentWithSurfaceNoiseStaysWithinFivePercent) {
   const auto result = estimate(twin, gamma, 1);
   for (int k = 0; k < kRegions; ++k)
     EXPECT_NEAR(std::exp2(result.theta[k] - twin.theta_true[k]), 1.0, 0.05) << "region " << k;
+}
+
+// Transition bands 2 × 4 mm wide whose wall is twice as soft as region 1 (θ = −0.4, ~ the
+// phantom's blends): left in their axial regions they bias those regions' estimates; put in
+// no region they stay on the reference wall, weigh nothing, and the estimate is the plain
+// twin's again.
+TEST(TubeWallModel, NodesInNoRegionAreHeldAndNotObserved) {
+  TransitionBands bands{4.0, -0.4, false};
+  const auto biased = estimate(makeTwin(0.0, 7, &bands), 10.0, 1);
+  bands.unassigned = true;
+  const auto twin = makeTwin(0.0, 7, &bands);
+  const auto& labels = twin.data->vertex_region;
+  const auto held = std::count(labels.begin(), labels.end(), kNoRegion);
+  ASSERT_GT(held, 0);
+  TubeWallModel model(twin.data, twin.theta_true, 10.0);
+  const auto x = model.positions(twin.theta_true, 0.37);
+  const auto& w = model.weight(0.25);
+  const auto* diagonal = dynamic_cast<const assimilation::DiagonalWeight*>(w.get());
+  ASSERT_NE(diagonal, nullptr);
+  for (std::size_t i = 0; i < labels.size(); ++i) {
+    if (labels[i] != kNoRegion) {
+      EXPECT_GT(diagonal->diagonal()[i], 0) << i;
+      continue;
+    }
+    EXPECT_EQ(x[i], twin.data->reference.points[i]) << i;
+    EXPECT_EQ(diagonal->diagonal()[i], 0.0) << i;
+  }
+  const auto result = estimate(twin, 10.0, 1);
+  double worst_biased = 0;
+  for (int k = 0; k < kRegions; ++k) {
+    EXPECT_NEAR(result.theta[k], twin.theta_true[k], 0.02) << k;
+    worst_biased = std::max(worst_biased, std::abs(biased.theta[k] - twin.theta_true[k]));
+  }
+  std::printf("largest |θ − θ_true| with the bands left in their regions: %.3f\n", worst_biased);
+  EXPECT_GT(worst_biased, 0.05);  // the bias this avoids
 }
 
 }  // namespace

@@ -3,9 +3,11 @@
 the phantom's truth.
 
   phantom_regions.py regions TRUTH_JSON SURFACES_H5 OUT_CSV
-      one line per surface node: the 1-based region whose axial extent holds the node's
-      arc length on the reference frame (the phantom's tube is straight along z, its
-      midpoint at the origin; nodes beyond the ends belong to the end regions).
+      one line per surface node: the 1-based region whose core (where the phantom's E is
+      the region's own) holds the node's arc length on the reference frame, or 0 (no
+      region) in the transitions between cores, where log E blends from one region's value
+      to the next and would bias the region it was put in (the phantom's tube is straight
+      along z, its midpoint at the origin; nodes beyond the ends belong to the end regions).
   phantom_regions.py compare TRUTH_JSON ESTIMATE_SUMMARY_JSON [--max-error F]
       prints E estimated, its 2-sd band and the truth per region; with --max-error, exits 1
       unless every region is within F (relative) and the stiffest true region is also the
@@ -27,9 +29,14 @@ def regions(truth_path, surfaces_path, out_path):
         out.write("region\n")
         for zi in z:
             s = zi + half  # arc length from the inlet
-            k = next((r["index"] for r in regs if r["start_mm"] <= s < r["end_mm"]),
-                     0 if s < regs[0]["start_mm"] else regs[-1]["index"])
-            out.write(f"{k + 1}\n")
+            if s < regs[0]["core_start_mm"]:
+                label = 1
+            elif s > regs[-1]["core_end_mm"]:
+                label = len(regs)
+            else:
+                label = next((r["index"] + 1 for r in regs
+                              if r["core_start_mm"] <= s <= r["core_end_mm"]), 0)
+            out.write(f"{label}\n")
     return 0
 
 

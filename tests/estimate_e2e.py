@@ -58,6 +58,29 @@ if mode == "truth":
     strapped = [k for k, r in enumerate(regions) if r["strapped"]]
     free = [k for k, r in enumerate(regions) if not r["strapped"]]
     assert strapped and min(est[k] for k in strapped) > 1.5 * max(est[k] for k in free)
+    # Nodes in the transitions between region cores put in no region (label 0): the bias of
+    # the blended stiffness goes (measured: +0.0, +0.1, +0.1, +0.1, -2.2%; with the
+    # equal slabs above the strapped region reads -4.9%).
+    labels = os.path.join(work, "regions.csv")
+    run([sys.executable, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..",
+                                      "scripts", "phantom_regions.py"), "regions",
+         os.path.join(phantom_dir, "truth.json"), os.path.join(phantom_dir, "truth_surfaces.h5"),
+         labels])
+    column = np.loadtxt(labels, skiprows=1, dtype=int)
+    assert (column == 0).any() and set(column) == set(range(K + 1)), sorted(set(column))
+    estimate("cores", "--region-file", labels)
+    summary = json.load(open(os.path.join(work, "cores", "summary.json")))
+    assert summary["nodes_in_no_region"] == int((column == 0).sum())
+    for k, (r, t) in enumerate(zip(summary["regions"], true)):
+        error = r["E_MPa"] / t - 1
+        print(f"cores, region {k + 1}: E = {r['E_MPa']:.4f} MPa, error {100 * error:+.2f}%")
+        assert abs(error) < (0.03 if k in strapped else 0.01), (k, r["E_MPa"], t)
+    # Every node in no region is refused with one line.
+    zeros = os.path.join(work, "zeros.csv")
+    with open(zeros, "w") as f:
+        f.write("region\n" + "0\n" * len(column))
+    p = estimate("zeros", "--region-file", zeros, expect=2)
+    assert len(p.stderr.strip().splitlines()) == 1 and "every label is 0" in p.stderr, p.stderr
     theta = np.genfromtxt(os.path.join(out, "theta.csv"), delimiter=",", names=True)
     assert len(theta) == summary["filter"]["steps"] and np.all(theta["analysed"] == 1)
 
