@@ -148,6 +148,11 @@ int main(int argc, char** argv) {
   app.add_option("--refine-iterations", refine.iterations, "Refinement: passes of fit, smooth, move");
   app.add_option("--refine-dark-mm", refine.extra_dark_mm,
                  "Refinement: dark tissue that may lie on the wall, beyond its thickness (mm)");
+  std::string temporal_rank = "auto";
+  app.add_option("--temporal-rank", temporal_rank,
+                 "Temporal modes of the node trajectories kept: auto (those above 2x the median "
+                 "singular value), 0 (off) or a count")
+      ->capture_default_str();
   app.add_option("--edge-mm", options.template_mesh.edge_mm, "Template mesh edge length (mm)");
   app.add_flag("--capped", options.template_mesh.capped, "Close the cylinder mesh at its ends");
   app.add_option("--overlay-slices", overlay_slices, "Cross-sections drawn per frame (plus one along the axis)")
@@ -166,6 +171,17 @@ int main(int argc, char** argv) {
     options.frames_radial_only = !frames_full;
     refine.enabled = !no_refine;
     refine.wall_mm = options.template_image.wall_mm;
+    if (temporal_rank != "auto") {
+      std::size_t used = 0;
+      int k = -1;
+      try {
+        k = std::stoi(temporal_rank, &used);
+      } catch (const std::exception&) {
+      }
+      if (k < 0 || used != temporal_rank.size())
+        throw InvalidOption("--temporal-rank", "'" + temporal_rank + "' is not auto or a count >= 0");
+      options.temporal_rank.rank = k;
+    }
     if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);
     if (auto p = grow.validate(); !p.empty()) throw InvalidOption("grow", p);
     const LumenSurfaceOptions surface_options{options.template_mesh.edge_mm};
@@ -174,9 +190,7 @@ int main(int argc, char** argv) {
     // Every input is read and checked before DIR is touched.
     ImageSeries series = readSeries(series_path);
     requireUsableSeries(series, series_path.string());
-    if (options.reference_frame < 0 || options.reference_frame >= static_cast<int>(series.frameCount()))
-      throw InvalidOption("--frame-ref", std::to_string(options.reference_frame) +
-                                             " is not a frame of " + series_path.string());
+    requireUsableOptions(options, series);
     Cylinder cylinder;
     ImageF template_image;
     TriangleMesh template_mesh;
@@ -237,6 +251,7 @@ int main(int argc, char** argv) {
     run.config["edge_mm"] = options.template_mesh.edge_mm;
     run.config["capped"] = options.template_mesh.capped;
     run.config["chain_frames"] = options.chain_frames;
+    run.config["temporal_rank"] = temporal_rank;
     run.config["template_radial_only"] = options.template_radial_only;
     run.config["mask_margin_mm"] = options.mask_margin_mm;
     run.config["overlay_slices"] = overlay_slices;
@@ -277,6 +292,12 @@ int main(int argc, char** argv) {
     const SegmentationSummary& s = result.summary;
     log->info("reference {:.2f} s, template {:.2f} s, frames {:.2f} s, refinement {:.2f} s",
               s.reference_time_s, s.template_time_s, s.frames_time_s, s.refine_time_s);
+    if (s.temporal_rank.applied)
+      log->info("temporal rank: {} of {} modes kept (singular values {:.3g} .. {:.3g} mm), nodes moved "
+                "{:.3f} mm on average, {:.3f} at most",
+                s.temporal_rank.rank, s.temporal_rank.singular_values_mm.size(),
+                s.temporal_rank.singular_values_mm.front(), s.temporal_rank.singular_values_mm.back(),
+                s.temporal_rank.mean_change_mm, s.temporal_rank.max_change_mm);
     if (options.refine.enabled)
       log->info("refinement on the reference: {} of {} vertices fitted, mean offset {:+.3f} mm (|.| {:.3f})",
                 s.reference_refinement.vertices_fitted, s.reference_refinement.vertices,
@@ -344,6 +365,11 @@ int main(int argc, char** argv) {
                                   {"bath", s.intensities.bath}};
     run.summary["template_registration"] = summaryJson(s.template_registration);
     run.summary["reference_refinement"] = refineJson(s.reference_refinement);
+    run.summary["temporal_rank"] = {{"applied", s.temporal_rank.applied},
+                                    {"rank", s.temporal_rank.rank},
+                                    {"singular_values_mm", numbers(s.temporal_rank.singular_values_mm)},
+                                    {"mean_change_mm", s.temporal_rank.mean_change_mm},
+                                    {"max_change_mm", s.temporal_rank.max_change_mm}};
     const double total = s.reference_time_s + s.template_time_s + s.frames_time_s + s.refine_time_s;
     run.summary["timings_s"] = {
         {"reference", s.reference_time_s},

@@ -7,7 +7,7 @@ endforeach()
 
 add_library(arteria_segmentation
   cylinder_template.cpp surface_check.cpp radius_profile.cpp overlay.cpp surface_refine.cpp
-  segment_series.cpp static_segmentation.cpp)
+  segment_series.cpp static_segmentation.cpp temporal_rank.cpp)
 # CGAL: isotropic remeshing of the static mode's lumen surface.
 find_package(CGAL REQUIRED)
 target_link_libraries(arteria_segmentation PUBLIC arteria_core arteria_registration arteria_distance
@@ -17,7 +17,8 @@ target_include_directories(arteria_segmentation SYSTEM PRIVATE ${ARTERIA_OPENCV_
 
 arteria_add_tests(arteria_segmentation
   cylinder_template_test.cpp surface_check_test.cpp radius_profile_test.cpp overlay_test.cpp
-  segment_series_test.cpp surface_refine_test.cpp static_segmentation_test.cpp)
+  segment_series_test.cpp surface_refine_test.cpp static_segmentation_test.cpp
+  temporal_rank_test.cpp)
 # The tests score segmentations against the phantom's closed-form truth.
 if(TARGET arteria_segmentation_tests)
   target_link_libraries(arteria_segmentation_tests PRIVATE arteria_phantom

@@ -142,14 +142,7 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
   }
   result.summary.frames_time_s = secondsSince(start) - frames_refine_s;  // registrations only
   result.summary.refine_time_s = refine_s + frames_refine_s;
-}
-
-void requireUsableOptions(const SegmentationOptions& options, const ImageSeries& series) {
-  if (auto p = options.validate(); !p.empty()) throw InvalidOption("segmentation", p);
-  if (options.reference_frame < 0 || options.reference_frame >= static_cast<int>(series.frameCount()))
-    throw InvalidOption("--frame-ref", std::to_string(options.reference_frame) +
-                                           " is not a frame of the series (0.." +
-                                           std::to_string(series.frameCount() - 1) + ")");
+  result.summary.temporal_rank = truncateTemporalRank(result.surfaces.points, options.temporal_rank);
 }
 
 }  // namespace
@@ -161,6 +154,7 @@ std::string SegmentationOptions::validate() const {
   if (auto p = template_mesh.validate(); !p.empty()) return "template mesh: " + p;
   if (!(mask_margin_mm > 0)) return "mask_margin_mm must be positive";
   if (auto p = refine.validate(); !p.empty()) return p;
+  if (auto p = temporal_rank.validate(); !p.empty()) return p;
   return {};
 }
 
@@ -184,6 +178,19 @@ void requireUsableSeries(const ImageSeries& series, const std::string& subject) 
     if (hasNonFinite(frame))
       throw InvalidInput(subject, "frame " + std::to_string(f) + " has NaN or infinite voxels");
   }
+}
+
+void requireUsableOptions(const SegmentationOptions& options, const ImageSeries& series) {
+  if (auto p = options.validate(); !p.empty()) throw InvalidOption("segmentation", p);
+  if (options.reference_frame < 0 || options.reference_frame >= static_cast<int>(series.frameCount()))
+    throw InvalidOption("--frame-ref", std::to_string(options.reference_frame) +
+                                           " is not a frame of the series (0.." +
+                                           std::to_string(series.frameCount() - 1) + ")");
+  if (options.temporal_rank.rank > static_cast<int>(series.frameCount()) - 1)
+    throw InvalidOption("--temporal-rank", std::to_string(options.temporal_rank.rank) +
+                                               " modes asked of " + std::to_string(series.frameCount()) +
+                                               " frames (at most " +
+                                               std::to_string(series.frameCount() - 1) + ")");
 }
 
 ImageF buildReferenceImage(const ImageSeries& series, int reference_frame,

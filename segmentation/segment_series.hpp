@@ -22,6 +22,7 @@
 #include "registration/registration.hpp"
 #include "segmentation/cylinder_template.hpp"
 #include "segmentation/surface_refine.hpp"
+#include "segmentation/temporal_rank.hpp"
 
 namespace arteria::segmentation {
 
@@ -72,6 +73,12 @@ struct SegmentationOptions {
   // reach; the refinement places the edge. Its wall thickness is the template's.
   SurfaceRefineOptions refine;
 
+  // Last, on the finished series: the node trajectories projected onto their leading
+  // temporal modes (temporal_rank.hpp), which removes most of the frame-to-frame
+  // segmentation noise and keeps the wall's motion. Default: the modes standing out of the
+  // noise (one on every noisy phantom measured, docs/segmentation.md).
+  TemporalRankOptions temporal_rank;
+
   static RegistrationOptions defaultFrameRegistration();
 
   // Empty if usable, else what is wrong (one line).
@@ -85,6 +92,7 @@ struct SegmentationSummary {
   std::vector<RegistrationSummary> frame_registrations;      // step 3, per frame
   SurfaceRefineSummary reference_refinement;             // step 2's mesh on the reference
   std::vector<SurfaceRefineSummary> frame_refinements;   // step 3, per frame
+  TemporalRankSummary temporal_rank;                     // the final projection
   double reference_time_s = 0, template_time_s = 0, frames_time_s = 0, refine_time_s = 0;
 };
 
@@ -126,6 +134,9 @@ SegmentationResult segmentSeries(const ImageSeries& series, const ImageF& templa
 // Throws InvalidInput naming `subject` unless `series` is usable here: at least two
 // frames, on one grid, scalar, finite voxels.
 void requireUsableSeries(const ImageSeries& series, const std::string& subject);
+// Throws InvalidOption unless `options` are usable with `series` (valid, the reference
+// frame one of its frames, the temporal rank at most frames − 1).
+void requireUsableOptions(const SegmentationOptions& options, const ImageSeries& series);
 
 // A straight axis through mesh nodes (principal direction of the node cloud, spanning the
 // nodes' extent along it; radius = mean distance of the nodes to it): the axis radii are

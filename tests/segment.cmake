@@ -10,22 +10,26 @@ add_test(NAME segment_bad_input
 # 3D-volume mode: 1.5 mm in-plane voxels, 3 mm slices, 16 frames over one cycle, flow-varying
 # lumen brightness, ±10% bias, SNR 20 (the phantom's defaults). TARGETS (issue 6): mean radial
 # error <= 0.1 mm, pulsation amplitude within 5% per region, no frame worse than 2x the mean.
-# The strapped region pulsates 0.29 mm, and at SNR 20 its mean radius jitters ~0.015-0.02 mm
-# from frame to frame (noise: 0.003 mm on the noise-free phantom), which puts its max - min
-# amplitude 0-9% high depending on the noise draw (6 seeds: +7.9, +7.1, +8.8, +0.3, +1.5,
-# -3.1%; docs/segmentation.md). So 5% there is not reached, and its bound is 10%.
-# Measured (12x12 partial volume): 0.058 mm, amplitudes 3.3, 4.7, 0.7, 3.6, 5.5%, worst frame
-# 1.24x the mean.
+# With the temporal rank step (default auto: one mode here) measured: 0.045 mm, amplitudes
+# +3.3, +3.5, -2.4, +4.4, +4.4%, worst frame 1.20x the mean. Other noise draws of the default
+# phantom reach 5.1-6.0% in a bare region (seeds 4-6, docs/segmentation.md); these two
+# draws meet 5% everywhere and the tests hold them to it.
 add_test(NAME segment_volume_accuracy
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume small
           "{\"image\": {\"in_plane_supersampling\": 12}}" 0,0,-42,0,0,42,9.25
-          -- --max-mean-error 0.1 --max-amplitude-error 0.05 --max-strapped-amplitude-error 0.1
-          --max-frame-ratio 2)
+          -- --max-mean-error 0.1 --max-amplitude-error 0.05 --max-frame-ratio 2)
 
-# The same with the phantom's default 4x4 partial volume. Measured: 0.061 mm, amplitudes
-# 2.7, 4.3, 0.7, 3.0, 7.3%, worst frame 1.29x the mean.
+# The same with the phantom's default 4x4 partial volume. Measured: 0.048 mm, amplitudes
+# +2.6, +3.7, -3.1, +4.1, +4.1%, worst frame 1.29x the mean.
 add_test(NAME segment_volume_default_phantom
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume4 small "{}" 0,0,-42,0,0,42,9.25
+          -- --max-mean-error 0.1 --max-amplitude-error 0.05 --max-frame-ratio 2)
+
+# The volume phantom without the temporal rank step: the per-frame surfaces as measured
+# (0.061 mm, strapped amplitude +7.3%); bounds as before the step.
+add_test(NAME segment_volume_no_temporal_rank
+  COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume_k0 small "{}" 0,0,-42,0,0,42,9.25
+          --temporal-rank 0
           -- --max-mean-error 0.1 --max-amplitude-error 0.05 --max-strapped-amplitude-error 0.1
           --max-frame-ratio 2)
 
@@ -33,13 +37,13 @@ add_test(NAME segment_volume_default_phantom
 # apart to keep the test short (the bench runs 60 frames at 10 ms). Control grids in mm
 # (20 -> 10): grids in voxels span 80-320 mm along the 20 mm slices and the registration
 # diverges (the template leaves the image). Same targets as above, NOT REACHED: measured
-# 0.231 mm mean (0.172 mm at the vertices within the slices; most of the rest is the collar
-# between slices, which no slice sees), amplitudes 3-30% off, worst frame 1.19x the mean.
-# The bounds guard that.
+# 0.188 mm mean (0.129 mm at the vertices within the slices; most of the rest is the collar
+# between slices, which no slice sees), amplitudes -10.5...+9.8%, worst frame 1.20x the mean
+# (without the temporal rank step: 0.231 mm, 3-30%). The bounds guard that.
 add_test(NAME segment_slices_accuracy
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_slices seed
           "{\"image\": {\"frames\": 20, \"frame_interval_s\": 0.04}}" 0,0,-110,0,0,110,9.25
           --grid-start 20 --grid-final 10 --template-grid-start 20 --template-grid-final 10
-          -- --in-slices --max-mean-error 0.25 --max-amplitude-error 0.5 --max-frame-ratio 2)
-set_tests_properties(segment_volume_accuracy segment_volume_default_phantom segment_slices_accuracy
-  PROPERTIES TIMEOUT 900)
+          -- --in-slices --max-mean-error 0.2 --max-amplitude-error 0.15 --max-frame-ratio 2)
+set_tests_properties(segment_volume_accuracy segment_volume_default_phantom
+  segment_volume_no_temporal_rank segment_slices_accuracy PROPERTIES TIMEOUT 900)

@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """arteria-segment refuses bad input with exit code 2, one line on stderr, and nothing
 written: a 3D image where a series is expected, a cylinder outside the image, a
-non-manifold template mesh, a missing file, an unknown option."""
+non-manifold template mesh, a missing file, an unknown option, a temporal rank that is not
+a count or exceeds frames - 1."""
 import os
 import shutil
 import sys
@@ -42,6 +43,8 @@ cases = {
     "missing file": ["--series", os.path.join(work, "nope.nii.gz"), "--cylinder", inside],
     "bad cylinder text": ["--series", series, "--cylinder", "1,2,3"],
     "no template": ["--series", series],
+    "bad temporal rank": ["--series", series, "--cylinder", inside, "--temporal-rank", "two"],
+    "temporal rank above frames - 1": ["--series", series, "--cylinder", inside, "--temporal-rank", "3"],
 }
 failures = refusal_failures(tool, cases, work)
 for f in failures:
