@@ -2,6 +2,8 @@
 
 #include <Eigen/Cholesky>
 
+#include <cstdint>
+
 #include "core/error.hpp"
 
 namespace arteria::registration_detail {
@@ -9,21 +11,78 @@ namespace {
 
 using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 4, 4>;
 
-// out[row·B + c] = Σ_col M(row, col) in[col·B + c], rows in parallel, each in a fixed order.
-void applyPerComponent(const SparseRowMajor& m, const std::vector<double>& in,
-                       std::vector<double>& out, int b) {
-  out.resize(static_cast<std::size_t>(m.rows()) * b);
-  tbb::parallel_for(Eigen::Index{0}, m.rows(), [&](Eigen::Index row) {
-    double acc[4] = {0, 0, 0, 0};
-    for (SparseRowMajor::InnerIterator it(m, row); it; ++it)
-      for (int c = 0; c < b; ++c) acc[c] += it.value() * in[it.col() * b + c];
-    for (int c = 0; c < b; ++c) out[row * b + c] = acc[c];
+// One row being formed by fromRows: entries in increasing column order, at most
+// `capacity` of them.
+struct RowOut {
+  int* col;
+  double* value;
+  int capacity, count = 0;
+  void add(int c, double v) {
+    if (count == capacity) throw Error("registration: node matrix row longer than its bound");
+    col[count] = c;
+    value[count++] = v;
+  }
+};
+
+// A row-major matrix from its rows: row(n, out) adds row n's entries (at most `max_row`).
+// Why not triplets or sparse-matrix products: the operators here have up to 7 M entries
+// (ΔᵀΔ at 65³ nodes) and Eigen forms them sequentially through sorted intermediates; here
+// rows are formed independently, in parallel, once each. Each row is written into its own
+// slot of max_row entries of the matrix's storage, then the slots are closed up in order
+// (a row never moves past its own slot, so nothing unread is overwritten). Why not a
+// buffer beside the result: touching fresh memory costs more than forming the rows here
+// (page faults), and the slots are all but full (the bound is the interior row's length).
+template <class Row>
+SparseRowMajor fromRows(long rows, long cols, int max_row, Row&& row) {
+  SparseRowMajor m(rows, cols);
+  m.resizeNonZeros(rows * max_row);
+  int* outer = m.outerIndexPtr();
+  int* inner = m.innerIndexPtr();
+  double* value = m.valuePtr();
+  tbb::parallel_for(long{0}, rows, [&](long n) {
+    RowOut out{inner + n * max_row, value + n * max_row, max_row};
+    row(n, out);
+    outer[n + 1] = out.count;
   });
+  for (long n = 0; n < rows; ++n) {
+    const int count = outer[n + 1];
+    outer[n + 1] = outer[n] + count;
+    std::copy(inner + n * max_row, inner + n * max_row + count, inner + outer[n]);
+    std::copy(value + n * max_row, value + n * max_row + count, value + outer[n]);
+  }
+  m.resizeNonZeros(outer[rows]);  // shrinks the size only, no reallocation
+  return m;
 }
 
-// 1D trilinear prolongation from n/2 + 1 coarse nodes (coarse I on fine 2I).
-std::vector<std::vector<std::pair<int, double>>> prolongation1d(int fine, bool coarsen) {
-  std::vector<std::vector<std::pair<int, double>>> p(fine);
+// Calls f(dx, dy, dz, value) for the stored entries of row n (at node (i, j, k)) of a node
+// matrix on a box of `s` nodes, in storage order; the couplings must reach at most 2 nodes
+// along each axis (else throws). Walking the 5³ box in (dz, dy, dx) order visits the
+// in-box neighbours in increasing linear index, i.e. in storage order, so the offsets are
+// found without dividing column indices.
+template <class F>
+void forStencilRow(const SparseRowMajor& m, const std::array<int, 3>& s, long n, int i, int j,
+                   int k, F&& f) {
+  const long sy = s[0], sz = long(s[0]) * s[1];
+  const int* col = m.innerIndexPtr();
+  const double* value = m.valuePtr();
+  int e = m.outerIndexPtr()[n];
+  const int end = m.outerIndexPtr()[n + 1];
+  for (int dz = std::max(-2, -k); dz <= std::min(2, s[2] - 1 - k); ++dz)
+    for (int dy = std::max(-2, -j); dy <= std::min(2, s[1] - 1 - j); ++dy)
+      for (int dx = std::max(-2, -i); dx <= std::min(2, s[0] - 1 - i); ++dx)
+        if (e < end && col[e] == n + dz * sz + dy * sy + dx) f(dx, dy, dz, value[e++]);
+  if (e != end) throw Error("registration: node matrix wider than the colouring allows");
+}
+
+// Node (i, j, k) of linear index n on a box, for row loops.
+std::array<int, 3> nodeIndex(long n, const std::array<int, 3>& s) {
+  return {int(n % s[0]), int((n / s[0]) % s[1]), int(n / (long(s[0]) * s[1]))};
+}
+
+// 1D trilinear prolongation from n/2 + 1 coarse nodes (coarse I on fine 2I): per fine
+// node, its coarse nodes and weights in increasing order.
+Transfer1d prolongation1d(int fine, bool coarsen) {
+  Transfer1d p(fine);
   for (int i = 0; i < fine; ++i) {
     if (!coarsen)
       p[i] = {{i, 1.0}};
@@ -35,18 +94,141 @@ std::vector<std::vector<std::pair<int, double>>> prolongation1d(int fine, bool c
   return p;
 }
 
-// Largest |offset| along any axis among the couplings of a node matrix on a box.
-int stencilRadius(const SparseRowMajor& m, const std::array<int, 3>& nodes) {
-  int radius = 0;
-  for (Eigen::Index row = 0; row < m.rows(); ++row)
-    for (SparseRowMajor::InnerIterator it(m, row); it; ++it) {
-      const long a = row, b = it.col();
-      const long dx = a % nodes[0] - b % nodes[0];
-      const long dy = (a / nodes[0]) % nodes[1] - (b / nodes[0]) % nodes[1];
-      const long dz = a / (long(nodes[0]) * nodes[1]) - b / (long(nodes[0]) * nodes[1]);
-      radius = std::max<int>(radius, std::max({std::abs(dx), std::abs(dy), std::abs(dz)}));
+// Its transpose: per coarse node, its fine nodes and weights in increasing order.
+Transfer1d transpose1d(const Transfer1d& p, int coarse) {
+  Transfer1d r(coarse);
+  for (int i = 0; i < int(p.size()); ++i)
+    for (auto [c, w] : p[i]) r[c].emplace_back(i, w);
+  return r;
+}
+
+// out = T in per component for the 3D transfer T = T_z ⊗ T_y ⊗ T_x (the prolongation P or
+// its transpose) given by its 1D rows: row n of the `rows` box sums over its nodes of the
+// `cols` box in increasing linear index (the order the sparse P and Pᵀ once had), with the
+// weight (t_x t_y) t_z. Lines of the box in parallel.
+void applyTransfer(const std::array<Transfer1d, 3>& t, const std::array<int, 3>& rows,
+                   const std::array<int, 3>& cols, const std::vector<double>& in,
+                   std::vector<double>& out, int b) {
+  out.resize(std::size_t(rows[0]) * rows[1] * rows[2] * b);
+  tbb::parallel_for(0, rows[1] * rows[2], [&](int line) {
+    const int j = line % rows[1], k = line / rows[1];
+    for (int i = 0; i < rows[0]; ++i) {
+      double acc[4] = {0, 0, 0, 0};
+      for (auto [K, wz] : t[2][k])
+        for (auto [J, wy] : t[1][j])
+          for (auto [I, wx] : t[0][i]) {
+            const double w = wx * wy * wz;
+            const double* x = &in[((std::size_t(K) * cols[1] + J) * cols[0] + I) * b];
+            for (int c = 0; c < b; ++c) acc[c] += w * x[c];
+          }
+      double* y = &out[(std::size_t(line) * rows[0] + i) * b];
+      for (int c = 0; c < b; ++c) y[c] = acc[c];
     }
-  return radius;
+  });
+}
+
+// Pᵀ X P for the trilinear prolongation P (fine × coarse), X a node matrix on the fine box
+// of stencil radius ≤ 2; the result has radius ≤ 2 on the coarse box. Row I is formed as
+// Eigen's (Pᵀ X) P formed it — t = Σ_k P(k, I) X(k, ·) over the fine k in increasing
+// order, then Σ_j t(j) P(j, ·) over the j in increasing order, every structurally reached
+// entry kept — so the entries are the same sums in the same order, bit for bit, for any
+// weights (isotropic grids have dyadic entries, where any order would do; the anisotropic
+// Laplacian weights do not).
+SparseRowMajor galerkinProduct(const SparseRowMajor& x, const std::array<Transfer1d, 3>& p,
+                               const std::array<Transfer1d, 3>& r,
+                               const std::array<int, 3>& nf, const std::array<int, 3>& nc) {
+  // Each fine row is read by up to 8 coarse rows: find its entries' offsets (in the 5³ box
+  // around the row's node) once.
+  std::vector<std::uint8_t> offset(x.nonZeros());
+  std::vector<std::uint8_t> reach(x.rows());  // per row, the radius per axis, 2 bits each
+  tbb::parallel_for(long{0}, long(x.rows()), [&](long k) {
+    const auto [i, j, kk] = nodeIndex(k, nf);
+    int e = x.outerIndexPtr()[k];
+    int radius[3] = {0, 0, 0};
+    forStencilRow(x, nf, k, i, j, kk, [&](int dx, int dy, int dz, double) {
+      offset[e++] = static_cast<std::uint8_t>(25 * (dz + 2) + 5 * (dy + 2) + dx + 2);
+      radius[0] = std::max(radius[0], std::abs(dx));
+      radius[1] = std::max(radius[1], std::abs(dy));
+      radius[2] = std::max(radius[2], std::abs(dz));
+    });
+    reach[k] = static_cast<std::uint8_t>(radius[0] | radius[1] << 2 | radius[2] << 4);
+  });
+  // The coarse rows' length bound (fromRows's slots): X's radius r per axis becomes
+  // ⌈(r + 1) / 2⌉ on a coarsened axis (fine couplings within 2I ± (1 + r)), r on the others.
+  int max_row = 1;
+  for (int a = 0; a < 3; ++a) {
+    int r = 0;
+    for (std::uint8_t q : reach) r = std::max(r, (q >> (2 * a)) & 3);
+    max_row *= 2 * (nc[a] != nf[a] ? (r + 2) / 2 : r) + 1;
+  }
+  // 5³-box offset → 7³-box offset.
+  std::array<int, 125> to7;
+  for (int o = 0; o < 125; ++o) to7[o] = 49 * (o / 25 - 2) + 7 * (o / 5 % 5 - 2) + o % 5 - 2;
+  return fromRows(
+      long(nc[0]) * nc[1] * nc[2], long(nc[0]) * nc[1] * nc[2], max_row, [&](long row, RowOut& out) {
+        const auto I = nodeIndex(row, nc);
+        // The fine nodes under row I lie within ±1 of f = 2I (or I on an axis that is not
+        // coarsened) per axis, their couplings within ±2 of those: t lives on the 7³ box
+        // around f, the coarse row on the 5³ box around I.
+        std::array<int, 3> f;
+        for (int a = 0; a < 3; ++a) f[a] = nc[a] != nf[a] ? 2 * I[a] : I[a];
+        double t[343];
+        bool t_set[343] = {};
+        for (auto [kz, wz] : r[2][I[2]])
+          for (auto [ky, wy] : r[1][I[1]])
+            for (auto [kx, wx] : r[0][I[0]]) {
+              const double pk = wx * wy * wz;
+              const long k = (long(kz) * nf[1] + ky) * nf[0] + kx;
+              const int base = 49 * (kz - f[2] + 3) + 7 * (ky - f[1] + 3) + kx - f[0] + 3;
+              for (int e = x.outerIndexPtr()[k]; e < x.outerIndexPtr()[k + 1]; ++e) {
+                const int b = base + to7[offset[e]];
+                const double v = x.valuePtr()[e] * pk;
+                t[b] = t_set[b] ? t[b] + v : v;
+                t_set[b] = true;
+              }
+            }
+        double c[125];
+        bool c_set[125] = {};
+        for (int b = 0; b < 343; ++b) {
+          if (!t_set[b]) continue;
+          const int jx = f[0] + b % 7 - 3, jy = f[1] + b / 7 % 7 - 3, jz = f[2] + b / 49 - 3;
+          for (auto [Jz, wz] : p[2][jz])
+            for (auto [Jy, wy] : p[1][jy])
+              for (auto [Jx, wx] : p[0][jx]) {
+                const int cx = Jx - I[0] + 2, cy = Jy - I[1] + 2, cz = Jz - I[2] + 2;
+                if (cx < 0 || cy < 0 || cz < 0 || cx > 4 || cy > 4 || cz > 4)
+                  throw Error("registration: coarse regulariser wider than the colouring allows");
+                const int o = 25 * cz + 5 * cy + cx;
+                const double v = wx * wy * wz * t[b];
+                c[o] = c_set[o] ? c[o] + v : v;
+                c_set[o] = true;
+              }
+        }
+        for (int o = 0; o < 125; ++o)
+          if (c_set[o])
+            out.add(((I[2] + o / 25 - 2) * nc[1] + I[1] + o / 5 % 5 - 2) * nc[0] + I[0] + o % 5 - 2,
+                    c[o]);
+      });
+}
+
+// out = α G + β M on G's pattern (M's pattern is part of it: the mass's couplings are those of
+// the prolongation, which G's diagonal already reaches), entries α g + β m as Eigen's
+// sparse sum formed them, rows in parallel.
+void regularised(const SparseRowMajor& g, double alpha, const SparseRowMajor& m, double beta,
+                 SparseRowMajor& out) {
+  out = g;
+  tbb::parallel_for(Eigen::Index{0}, g.rows(), [&](Eigen::Index row) {
+    SparseRowMajor::InnerIterator mi(m, row);
+    for (int e = g.outerIndexPtr()[row]; e < g.outerIndexPtr()[row + 1]; ++e) {
+      double v = alpha * g.valuePtr()[e];
+      if (mi && mi.col() == g.innerIndexPtr()[e]) {
+        v = v + beta * mi.value();
+        ++mi;
+      }
+      out.valuePtr()[e] = v;
+    }
+    if (mi) throw Error("registration: mass matrix couples nodes the regulariser does not");
+  });
 }
 
 }  // namespace
@@ -55,22 +237,74 @@ SparseRowMajor mirroredLaplacianSquared(const std::array<int, 3>& s,
                                         const std::array<double, 3>& weight) {
   const long count = long(s[0]) * s[1] * s[2];
   const long stride[3] = {1, s[0], long(s[0]) * s[1]};
-  std::vector<Eigen::Triplet<double>> trip;
-  for (long n = 0; n < count; ++n) {
-    const int idx[3] = {int(n % s[0]), int((n / s[0]) % s[1]), int(n / stride[2])};
+  bool active[3];
+  for (int a = 0; a < 3; ++a) active[a] = s[a] >= 2 && weight[a] != 0;
+  // Row n of Δ as the triplets (n±a: w_a, n: −2 w_a per axis, a missing neighbour mirrored)
+  // summed in their order: offsets (dx, dy, dz) ∈ {−1, 0, 1}, one axis at a time.
+  struct Entry {
+    int d[3];
+    double value;
+  };
+  auto deltaRow = [&](const std::array<int, 3>& idx, Entry* out) {
+    double diagonal = 0;
+    bool first = true;
+    int count_out = 0;
+    Entry lower[3], upper[3];
+    int lowers = 0, uppers = 0;
     for (int a = 0; a < 3; ++a) {
-      if (s[a] < 2 || weight[a] == 0) continue;
-      long lo = idx[a] > 0 ? n - stride[a] : -1, hi = idx[a] < s[a] - 1 ? n + stride[a] : -1;
-      if (lo < 0) lo = hi;
-      if (hi < 0) hi = lo;
-      trip.emplace_back(n, lo, weight[a]);
-      trip.emplace_back(n, hi, weight[a]);
-      trip.emplace_back(n, n, -2 * weight[a]);
+      if (!active[a]) continue;
+      const bool lo = idx[a] > 0, hi = idx[a] < s[a] - 1;
+      Entry e{{0, 0, 0}, lo && hi ? weight[a] : weight[a] + weight[a]};
+      if (lo) {
+        e.d[a] = -1;
+        lower[lowers++] = e;
+      }
+      if (hi) {
+        e.d[a] = 1;
+        upper[uppers++] = e;
+      }
+      diagonal = first ? -2 * weight[a] : diagonal + -2 * weight[a];
+      first = false;
     }
-  }
-  Eigen::SparseMatrix<double> delta(count, count);
-  delta.setFromTriplets(trip.begin(), trip.end());
-  return SparseRowMajor(delta.transpose() * delta);
+    // Increasing linear index: −z, −y, −x, self, +x, +y, +z.
+    for (int q = lowers; q-- > 0;) out[count_out++] = lower[q];
+    if (!first) out[count_out++] = Entry{{0, 0, 0}, diagonal};
+    for (int q = 0; q < uppers; ++q) out[count_out++] = upper[q];
+    return count_out;
+  };
+  // (ΔᵀΔ)(n, m) = Σ_k Δ(k, n) Δ(k, m) over k in increasing order (as Eigen's Δᵀ * Δ sums
+  // it, so the entries are the same to the bit): k runs over row n's Δ neighbours (Δ's
+  // pattern is symmetric), m over row k's entries, m − n within ±2 per axis.
+  return fromRows(count, count, 25, [&](long n, RowOut& out) {
+    const auto idx = nodeIndex(n, s);
+    Entry row_n[7], row_k[7];
+    const int entries_n = deltaRow(idx, row_n);
+    double box[5][5][5];
+    bool set[5][5][5] = {};
+    for (int q = 0; q < entries_n; ++q) {
+      const std::array<int, 3> k{idx[0] + row_n[q].d[0], idx[1] + row_n[q].d[1],
+                                 idx[2] + row_n[q].d[2]};
+      const int entries_k = deltaRow(k, row_k);
+      double dkn = 0;  // Δ(k, n): the entry of row k at offset −d
+      for (int e = 0; e < entries_k; ++e)
+        if (row_k[e].d[0] == -row_n[q].d[0] && row_k[e].d[1] == -row_n[q].d[1] &&
+            row_k[e].d[2] == -row_n[q].d[2])
+          dkn = row_k[e].value;
+      for (int e = 0; e < entries_k; ++e) {
+        const int bx = row_n[q].d[0] + row_k[e].d[0] + 2, by = row_n[q].d[1] + row_k[e].d[1] + 2,
+                  bz = row_n[q].d[2] + row_k[e].d[2] + 2;
+        const double v = dkn * row_k[e].value;
+        box[bz][by][bx] = set[bz][by][bx] ? box[bz][by][bx] + v : v;
+        set[bz][by][bx] = true;
+      }
+    }
+    for (int bz = 0; bz < 5; ++bz)
+      for (int by = 0; by < 5; ++by)
+        for (int bx = 0; bx < 5; ++bx)
+          if (set[bz][by][bx])
+            out.add(static_cast<int>(n + (bz - 2) * stride[2] + (by - 2) * stride[1] + bx - 2),
+                    box[bz][by][bx]);
+  });
 }
 
 long NodeOperator::neighbour(std::size_t n, int dx, int dy, int dz) const {
@@ -156,10 +390,17 @@ NodeMultigrid::NodeMultigrid(const std::array<int, 3>& fine_nodes, int unknowns,
   ops_.push_back(fine);
   factor_.push_back({1, 1, 1});
   fine_regulariser_ = &fine_regulariser;
+  // Eigen 3.4's SparseMatrix has no move constructor: a growing vector of them copies every
+  // element, and push_back(std::move(m)) copies m, so these are reserved (a halving
+  // hierarchy has fewer than 32 levels) and filled by swapping.
+  for (auto* v : {&regulariser_, &mass_}) v->reserve(std::min(max_levels, 32));
+  auto append = [](std::vector<SparseRowMajor>& v, SparseRowMajor& m) {
+    v.emplace_back();
+    v.back().swap(m);
+  };
   regulariser_.emplace_back();  // level 0 is *fine_regulariser_, not copied
-  SparseRowMajor identity(fine.nodeCount(), fine.nodeCount());
-  identity.setIdentity();
-  mass_.push_back(identity);
+  mass_.emplace_back(fine.nodeCount(), fine.nodeCount());
+  mass_.back().setIdentity();
   while (ops_.back().size() > static_cast<std::size_t>(kCoarsestUnknowns) &&
          levels() < max_levels) {
     const auto nf = ops_.back().nodes;
@@ -172,35 +413,23 @@ NodeMultigrid::NodeMultigrid(const std::array<int, 3>& fine_nodes, int unknowns,
         f[a] *= 2;
       }
     if (!coarsen[0] && !coarsen[1] && !coarsen[2]) break;
-    const auto px = prolongation1d(nf[0], coarsen[0]), py = prolongation1d(nf[1], coarsen[1]),
-               pz = prolongation1d(nf[2], coarsen[2]);
-    std::vector<Eigen::Triplet<double>> trip;
-    for (int k = 0; k < nf[2]; ++k)
-      for (int j = 0; j < nf[1]; ++j)
-        for (int i = 0; i < nf[0]; ++i) {
-          const long row = (long(k) * nf[1] + j) * nf[0] + i;
-          for (auto [K, wz] : pz[k])
-            for (auto [J, wy] : py[j])
-              for (auto [I, wx] : px[i])
-                trip.emplace_back(row, (long(K) * nc[1] + J) * nc[0] + I, wx * wy * wz);
-        }
     NodeOperator coarse;
     coarse.nodes = nc;
     coarse.unknowns = unknowns;
-    SparseRowMajor p(ops_.back().nodeCount(), coarse.nodeCount());
-    p.setFromTriplets(trip.begin(), trip.end());
-    SparseRowMajor r = p.transpose();
-    // (Pᵀ G) P rather than Pᵀ (G P): the intermediate then has coarse rows, 1/8 of them.
+    std::array<Transfer1d, 3> p1, r1;
+    for (int a = 0; a < 3; ++a) {
+      p1[a] = prolongation1d(nf[a], coarsen[a]);
+      r1[a] = transpose1d(p1[a], nc[a]);
+    }
+    // Galerkin products row by row (galerkinProduct); the coarse operators stay within
+    // radius 2, so nodes of one Gauss-Seidel colour (period 3 per axis) do not couple.
     const SparseRowMajor& g_fine = ops_.size() == 1 ? fine_regulariser : regulariser_.back();
-    SparseRowMajor g = SparseRowMajor(r * g_fine) * p;
-    SparseRowMajor m = SparseRowMajor(r * mass_.back()) * p;
-    // Nodes of one Gauss-Seidel colour (period 3 per axis) must not couple.
-    if (stencilRadius(g, nc) > 2 || stencilRadius(m, nc) > 2)
-      throw Error("registration: coarse regulariser wider than the colouring allows");
-    prolong_.push_back(std::move(p));
-    restrict_.push_back(std::move(r));
-    regulariser_.push_back(std::move(g));
-    mass_.push_back(std::move(m));
+    SparseRowMajor g = galerkinProduct(g_fine, p1, r1, nf, nc);
+    SparseRowMajor m = galerkinProduct(mass_.back(), p1, r1, nf, nc);
+    prolong_.push_back(p1);
+    restrict_.push_back(r1);
+    append(regulariser_, g);
+    append(mass_, m);
     ops_.push_back(coarse);
     factor_.push_back(f);
   }
@@ -213,13 +442,15 @@ void NodeMultigrid::setRegularisation(double lambda, double epsilon,
   for (std::size_t l = 0; l < ops_.size(); ++l) {
     NodeOperator& op = ops_[l];
     op.scalar.clear();
+    op.scalar.reserve(op.unknowns);
     std::vector<double> distinct;
     for (int c = 0; c < op.unknowns; ++c) {
       auto it = std::find(distinct.begin(), distinct.end(), weight[c]);
       if (it == distinct.end()) {
         distinct.push_back(weight[c]);
         const SparseRowMajor& g = l == 0 ? *fine_regulariser_ : regulariser_[l];
-        op.scalar.push_back(SparseRowMajor(lambda * weight[c] * g + epsilon * mass_[l]));
+        op.scalar.emplace_back();  // reserved: see the constructor on copies
+        regularised(g, lambda * weight[c], mass_[l], epsilon, op.scalar.back());
         it = distinct.end() - 1;
       }
       op.scalar_of_component[c] = static_cast<int>(it - distinct.begin());
@@ -317,7 +548,7 @@ void NodeMultigrid::cycle(int level, const std::vector<double>& b, std::vector<d
   auto& [ax, bc, xc, correction, rc, ec] = scratch_[level];
   op.apply(x, ax);
   tbb::parallel_for(std::size_t{0}, ax.size(), [&](std::size_t i) { ax[i] = b[i] - ax[i]; });
-  applyPerComponent(restrict_[level], ax, bc, op.unknowns);
+  applyTransfer(restrict_[level], ops_[level + 1].nodes, op.nodes, ax, bc, op.unknowns);
   cycle(level + 1, bc, xc, sweeps);
   // W-cycle: a second coarse cycle on the coarse residual. Trilinear transfer is too
   // low-order for the biharmonic regulariser (orders 2 + 2 ≯ 4), so one coarse visit per
@@ -329,7 +560,7 @@ void NodeMultigrid::cycle(int level, const std::vector<double>& b, std::vector<d
     cycle(level + 1, rc, ec, sweeps);
     for (std::size_t i = 0; i < xc.size(); ++i) xc[i] += ec[i];
   }
-  applyPerComponent(prolong_[level], xc, correction, op.unknowns);
+  applyTransfer(prolong_[level], op.nodes, ops_[level + 1].nodes, xc, correction, op.unknowns);
   tbb::parallel_for(std::size_t{0}, x.size(), [&](std::size_t i) { x[i] += correction[i]; });
   for (int s = 0; s < sweeps; ++s) sweep(level, b, x, false);
 }

@@ -25,6 +25,8 @@
 namespace arteria::registration_detail {
 
 using SparseRowMajor = Eigen::SparseMatrix<double, Eigen::RowMajor>;
+// A 1D transfer between nested grids: per node of one grid, (node, weight) of the other.
+using Transfer1d = std::vector<std::vector<std::pair<int, double>>>;
 
 // ΔᵀΔ on a box of nodes, Δ = Σ_a weight_a (x[n+a] − 2 x[n] + x[n−a]) in grid units over
 // the axes with ≥ 2 nodes, a missing neighbour mirrored (so only constants are in the null
@@ -108,7 +110,10 @@ class NodeMultigrid {
   std::vector<std::array<int, 3>> factor_;
   const SparseRowMajor* fine_regulariser_ = nullptr;
   std::vector<SparseRowMajor> regulariser_, mass_;  // G (from level 1), M per level
-  std::vector<SparseRowMajor> prolong_, restrict_;  // P (fine × coarse) and Pᵀ per gap
+  // Per gap between levels, per axis: the 1D prolongation P_a (fine node → its coarse
+  // nodes and weights) and its transpose (coarse node → fine nodes), each list in increasing
+  // order; P = P_z ⊗ P_y ⊗ P_x is applied from them, never stored.
+  std::vector<std::array<Transfer1d, 3>> prolong_, restrict_;
   std::vector<std::vector<double>> diag_inverse_;   // per level, nodeCount × B×B
   Eigen::LLT<Eigen::MatrixXd> coarsest_;
   bool coarsest_direct_ = false;

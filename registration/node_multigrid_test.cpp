@@ -4,6 +4,8 @@
 
 #include <tbb/task_arena.h>
 
+#include <cmath>
+#include <cstring>
 #include <iostream>
 #include <random>
 
@@ -94,6 +96,97 @@ std::vector<double> randomVector(std::size_t n, unsigned seed) {
   std::vector<double> v(n);
   for (double& x : v) x = normal(rng);
   return v;
+}
+
+// The operators as they used to be formed, by Eigen's triplets and sparse products: the
+// row-by-row construction must give the same patterns and the same bits.
+SparseRowMajor eigenLaplacianSquared(const std::array<int, 3>& s, const std::array<double, 3>& weight) {
+  const long count = long(s[0]) * s[1] * s[2];
+  const long stride[3] = {1, s[0], long(s[0]) * s[1]};
+  std::vector<Eigen::Triplet<double>> trip;
+  for (long n = 0; n < count; ++n) {
+    const int idx[3] = {int(n % s[0]), int((n / s[0]) % s[1]), int(n / stride[2])};
+    for (int a = 0; a < 3; ++a) {
+      if (s[a] < 2 || weight[a] == 0) continue;
+      long lo = idx[a] > 0 ? n - stride[a] : -1, hi = idx[a] < s[a] - 1 ? n + stride[a] : -1;
+      if (lo < 0) lo = hi;
+      if (hi < 0) hi = lo;
+      trip.emplace_back(n, lo, weight[a]);
+      trip.emplace_back(n, hi, weight[a]);
+      trip.emplace_back(n, n, -2 * weight[a]);
+    }
+  }
+  Eigen::SparseMatrix<double> delta(count, count);
+  delta.setFromTriplets(trip.begin(), trip.end());
+  return SparseRowMajor(delta.transpose() * delta);
+}
+
+SparseRowMajor eigenProlongation(const std::array<int, 3>& nf, const std::array<int, 3>& nc) {
+  std::vector<Eigen::Triplet<double>> trip;
+  auto p1 = [](int fine, bool coarsen, int i) {
+    std::vector<std::pair<int, double>> p;
+    if (!coarsen) p = {{i, 1.0}};
+    else if (i % 2 == 0) p = {{i / 2, 1.0}};
+    else p = {{i / 2, 0.5}, {i / 2 + 1, 0.5}};
+    (void)fine;
+    return p;
+  };
+  for (int k = 0; k < nf[2]; ++k)
+    for (int j = 0; j < nf[1]; ++j)
+      for (int i = 0; i < nf[0]; ++i)
+        for (auto [K, wz] : p1(nf[2], nc[2] != nf[2], k))
+          for (auto [J, wy] : p1(nf[1], nc[1] != nf[1], j))
+            for (auto [I, wx] : p1(nf[0], nc[0] != nf[0], i))
+              trip.emplace_back((long(k) * nf[1] + j) * nf[0] + i, (long(K) * nc[1] + J) * nc[0] + I,
+                                wx * wy * wz);
+  SparseRowMajor p(long(nf[0]) * nf[1] * nf[2], long(nc[0]) * nc[1] * nc[2]);
+  p.setFromTriplets(trip.begin(), trip.end());
+  return p;
+}
+
+void expectSameBits(const SparseRowMajor& a, const SparseRowMajor& b) {
+  ASSERT_EQ(a.rows(), b.rows());
+  ASSERT_EQ(a.nonZeros(), b.nonZeros());
+  for (Eigen::Index r = 0; r <= a.rows(); ++r)
+    ASSERT_EQ(a.outerIndexPtr()[r], b.outerIndexPtr()[r]) << "row " << r;
+  for (Eigen::Index e = 0; e < a.nonZeros(); ++e) {
+    ASSERT_EQ(a.innerIndexPtr()[e], b.innerIndexPtr()[e]) << "entry " << e;
+    ASSERT_EQ(std::memcmp(a.valuePtr() + e, b.valuePtr() + e, sizeof(double)), 0)
+        << "entry " << e << ": " << a.valuePtr()[e] << " vs " << b.valuePtr()[e];
+  }
+}
+
+// Isotropic weights (dyadic entries, exact in any order), the anisotropic weights of
+// (h_min / h_a)² (where the order of the sums matters), 2D, thin and odd/even boxes.
+TEST(NodeMultigrid, OperatorsEqualTheSparseProductsBitForBit) {
+  const std::vector<std::pair<std::array<int, 3>, std::array<double, 3>>> cases = {
+      {{9, 8, 7}, {1.0, 1.0, 1.0}},
+      {{11, 6, 9}, {1.0, std::pow(1.6 / 3.0, 2), std::pow(1.6 / 2.0, 2)}},
+      {{10, 13, 1}, {std::pow(1.0 / 1.3, 2), 1.0, 0.0}},
+      {{2, 7, 3}, {0.7, 1.0, 0.3}},
+  };
+  for (const auto& [nodes, weight] : cases) {
+    SCOPED_TRACE(testing::Message() << nodes[0] << "x" << nodes[1] << "x" << nodes[2]);
+    const SparseRowMajor g = mirroredLaplacianSquared(nodes, weight);
+    expectSameBits(g, eigenLaplacianSquared(nodes, weight));
+    NodeMultigrid mg(nodes, 2, g);
+    mg.setRegularisation(3.7, 1e-3, {1.0, 0.3, 1.0, 1.0});
+    SparseRowMajor eg = g, em(g.rows(), g.cols());
+    em.setIdentity();
+    for (int l = 0; l < mg.levels(); ++l) {
+      SCOPED_TRACE(testing::Message() << "level " << l);
+      if (l > 0) {
+        const SparseRowMajor p = eigenProlongation(mg.nodes(l - 1), mg.nodes(l));
+        const SparseRowMajor r = p.transpose();
+        eg = SparseRowMajor(SparseRowMajor(r * eg) * p);
+        em = SparseRowMajor(SparseRowMajor(r * em) * p);
+      }
+      const NodeOperator& op = mg.op(l);
+      ASSERT_EQ(op.scalar.size(), 2u);
+      expectSameBits(op.scalar[0], SparseRowMajor(3.7 * 1.0 * eg + 1e-3 * em));
+      expectSameBits(op.scalar[1], SparseRowMajor(3.7 * 0.3 * eg + 1e-3 * em));
+    }
+  }
 }
 
 TEST(NodeOperator, ApplyMatchesAssembledSymmetricMatrix) {

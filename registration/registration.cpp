@@ -492,7 +492,8 @@ class LevelProblem {
       if (s[a] > 1) hmin = std::min(hmin, level_.grid.spacing[a]);
     std::array<double, 3> weight{0, 0, 0};
     for (int a = 0; a < dims_; ++a) weight[a] = std::pow(hmin / level_.grid.spacing[a], 2);
-    lap2_ = registration_detail::mirroredLaplacianSquared(s, weight);
+    auto lap2 = registration_detail::mirroredLaplacianSquared(s, weight);
+    lap2_.swap(lap2);  // Eigen's SparseMatrix has no move assignment: swap, not copy
     double sum = 0;
     for (std::size_t n = 0; n < node_count_; ++n) sum += lap2_.coeff(n, n);
     lap2_diag_mean_ = sum / node_count_;
