@@ -2,13 +2,19 @@
 
 #include "core/error.hpp"
 
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
 #include <string>
+#include <thread>
 
 namespace arteria::assimilation {
 
 namespace {
 
-enum Command : int { kPropagate = 1, kStop = 2 };
+enum Command : int { kPropagate = 1, kStop = 2, kResetTimes = 3 };
+constexpr int kHeaderSize = 6;  // command, t0, t1, n, r, m
 constexpr int kMessageTag = 7;
 
 // Counts of whole particles: a contiguous type of one column, so that counts stay small
@@ -21,6 +27,38 @@ struct ColumnType {
   }
   ~ColumnType() { MPI_Type_free(&type); }
 };
+
+// Completes `request` without polling the CPU at full speed, as MPI's blocking calls do
+// (OpenMPI's even with mpi_yield_when_idle): a waiting rank would take a core from the
+// ranks still working whenever ranks share cores (rank 0's TBB algebra under
+// --bind-to none, a multithreaded model, other users). Sleeps 20 µs doubling to 0.5 ms
+// between tests: at most ~0.5 ms late per wait, against rounds of 0.1 s and more.
+void waitSleeping(MPI_Request& request) {
+  auto pause = std::chrono::microseconds(20);
+  for (;;) {
+    int done = 0;
+    MPI_Test(&request, &done, MPI_STATUS_IGNORE);
+    if (done) return;
+    std::this_thread::sleep_for(pause);
+    pause = std::min(2 * pause, std::chrono::microseconds(500));
+  }
+}
+
+// The header of a round (or a command) from rank 0 to every rank, waited for sleeping.
+void broadcastHeader(double (&header)[kHeaderSize], MPI_Comm comm) {
+  MPI_Request request;
+  MPI_Ibcast(header, kHeaderSize, MPI_DOUBLE, 0, comm, &request);
+  waitSleeping(request);
+}
+
+// Wall and CPU seconds (all threads) and minor page faults since the process started.
+MpiEnsemble::PhaseTime clocks() {
+  rusage usage;
+  getrusage(RUSAGE_SELF, &usage);
+  auto seconds = [](const timeval& t) { return double(t.tv_sec) + 1e-6 * double(t.tv_usec); };
+  return {std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(),
+          seconds(usage.ru_utime) + seconds(usage.ru_stime), usage.ru_minflt};
+}
 
 }  // namespace
 
@@ -41,11 +79,28 @@ MpiEnsemble::~MpiEnsemble() {
   MPI_Comm_free(&comm_);
 }
 
+void MpiEnsemble::lap(Phase phase) {
+  const PhaseTime now = clocks();
+  PhaseTime& t = times_.phase[phase];
+  t.wall += now.wall - clock_.wall;
+  t.cpu += now.cpu - clock_.cpu;
+  t.faults += now.faults - clock_.faults;
+  clock_ = now;
+}
+
 void MpiEnsemble::shutdown() {
   if (rank_ != 0 || stopped_) return;
-  double header[6] = {kStop, 0, 0, 0, 0, 0};
-  MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
+  double header[kHeaderSize] = {kStop, 0, 0, 0, 0, 0};
+  broadcastHeader(header, comm_);
   stopped_ = true;
+}
+
+void MpiEnsemble::resetPhaseTimes() {
+  if (rank_ != 0) throw InvalidInput("MPI ensemble", "resetPhaseTimes() is for rank 0");
+  if (stopped_) throw InvalidInput("MPI ensemble", "resetPhaseTimes() after shutdown()");
+  double header[kHeaderSize] = {kResetTimes, 0, 0, 0, 0, 0};
+  broadcastHeader(header, comm_);
+  times_ = {};
 }
 
 void MpiEnsemble::propagate(double t0, double t1, Eigen::MatrixXd& states,
@@ -57,9 +112,9 @@ void MpiEnsemble::propagate(double t0, double t1, Eigen::MatrixXd& states,
     throw InvalidInput("ensemble", "observation matrix has " +
                                        std::to_string(observations->cols()) + " columns for " +
                                        std::to_string(states.cols()) + " particles");
-  double header[6] = {kPropagate, t0, t1, double(states.rows()), double(states.cols()),
-                      double(m)};
-  MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
+  double header[kHeaderSize] = {kPropagate, t0, t1, double(states.rows()), double(states.cols()),
+                                double(m)};
+  broadcastHeader(header, comm_);
   round(t0, t1, static_cast<int>(states.rows()), static_cast<int>(states.cols()), m, &states,
         observations);
 }
@@ -67,23 +122,34 @@ void MpiEnsemble::propagate(double t0, double t1, Eigen::MatrixXd& states,
 void MpiEnsemble::serve() {
   if (rank_ == 0) throw InvalidInput("MPI ensemble", "serve() is for ranks other than 0");
   for (;;) {
-    double header[6];
-    MPI_Bcast(header, 6, MPI_DOUBLE, 0, comm_);
-    if (static_cast<int>(header[0]) == kStop) return;
-    round(header[1], header[2], static_cast<int>(header[3]), static_cast<int>(header[4]),
-          static_cast<int>(header[5]), nullptr, nullptr);
+    double header[kHeaderSize];
+    broadcastHeader(header, comm_);
+    switch (static_cast<int>(header[0])) {
+      case kStop:
+        return;
+      case kResetTimes:
+        times_ = {};
+        break;
+      default:
+        round(header[1], header[2], static_cast<int>(header[3]), static_cast<int>(header[4]),
+              static_cast<int>(header[5]), nullptr, nullptr);
+    }
   }
 }
 
 void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::MatrixXd* states,
                         Eigen::MatrixXd* observations) {
+  // kBetween is the gap since the previous round, so the first round after construction
+  // or a reset has none (rounds − 1 gaps in all).
+  if (times_.rounds++ > 0) lap(kBetween);
+  else clock_ = clocks();
+
   std::vector<int> counts(size_), firsts(size_);
   for (int k = 0; k < size_; ++k) std::tie(firsts[k], counts[k]) = block(r, size_, k);
   const int mine = counts[rank_];
   const bool root = rank_ == 0;
 
   ColumnType state_type(n);
-  Eigen::MatrixXd local_x, local_z;
   double* x = nullptr;
   double* z = nullptr;
   if (root) {
@@ -92,12 +158,13 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
     MPI_Scatterv(x, counts.data(), firsts.data(), state_type.type, MPI_IN_PLACE, mine,
                  state_type.type, 0, comm_);
   } else {
-    local_x.resize(n, mine);
-    local_z.resize(m, mine);
-    x = local_x.data();
-    z = local_z.data();
+    local_x_.resize(n, mine);  // no reallocation while the shape stays
+    local_z_.resize(m, mine);
+    x = local_x_.data();
+    z = local_z_.data();
     MPI_Scatterv(nullptr, nullptr, nullptr, state_type.type, x, mine, state_type.type, 0, comm_);
   }
+  lap(kScatter);
 
   int status = 0;
   std::string message;
@@ -114,9 +181,13 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
     status = 1;
     message = e.what();
   }
+  lap(kParticles);
 
   std::vector<int> statuses(size_);
-  MPI_Allgather(&status, 1, MPI_INT, statuses.data(), 1, MPI_INT, comm_);
+  MPI_Request request;
+  MPI_Iallgather(&status, 1, MPI_INT, statuses.data(), 1, MPI_INT, comm_, &request);
+  waitSleeping(request);  // the ranks done first wait here for the slowest
+  lap(kStatus);
   bool failed = false;
   for (int s : statuses) failed = failed || s != 0;
   if (failed) {
@@ -143,6 +214,7 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
     throw Error("MPI ensemble: particle propagation failed: " + report);
   }
 
+  // Every rank is here now, so the blocking transfers no longer wait for anyone.
   if (root)
     MPI_Gatherv(MPI_IN_PLACE, mine, state_type.type, x, counts.data(), firsts.data(),
                 state_type.type, 0, comm_);
@@ -157,6 +229,7 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
       MPI_Gatherv(z, mine, observation_type.type, nullptr, nullptr, nullptr,
                   observation_type.type, 0, comm_);
   }
+  lap(kGather);
 }
 
 }  // namespace arteria::assimilation

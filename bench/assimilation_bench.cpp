@@ -244,20 +244,46 @@ ModelFactory factory(const Settings& s) {
   return [side, s] { return std::make_unique<DiffusionCube>(side, s.p, s.sweeps); };
 }
 
-// Runs `steps` filter steps and prints the wall time per step.
-void runFilter(const Settings& s, Ensemble& ensemble) {
+// Runs `steps` filter steps and prints the wall and CPU time (this process, all threads) per
+// step; `warmed_up` is called after the first, untimed step.
+void runFilter(const Settings& s, Ensemble& ensemble, const std::function<void()>& warmed_up = {}) {
   const ModelFactory f = factory(s);
   RoukfFilter filter(f, ensemble);
   filter.step(1e-3);  // warm-up: instances are created, pages touched
-  const double t0 = now();
+  if (warmed_up) warmed_up();
+  const double t0 = now(), c0 = cpuNow();
   for (int k = 2; k <= s.steps + 1; ++k) filter.step(k * 1e-3);
-  const double per_step = (now() - t0) / s.steps;
+  const double per_step = (now() - t0) / s.steps, cpu_per_step = (cpuNow() - c0) / s.steps;
   std::printf("model=%s engine=%s workers=%d particles=%d n=%zu p=%d sweeps=%d step_seconds=%.4f "
-              "filter_seconds_per_step=%.4f theta0=%.17g\n",
+              "step_cpu=%.4f filter_seconds_per_step=%.4f theta0=%.17g\n",
               s.model.c_str(), ensemble.engine().c_str(), ensemble.workers(), filter.sigmaPoints().count(),
-              static_cast<std::size_t>(filter.state().size()), s.p, s.sweeps, per_step,
+              static_cast<std::size_t>(filter.state().size()), s.p, s.sweeps, per_step, cpu_per_step,
               filter.summary().filter_seconds / (s.steps + 1), filter.theta()[0]);
 }
+
+#ifdef ARTERIA_HAVE_MPI
+// Each rank's wall and CPU seconds and page faults per phase of a propagate round, per round
+// of the timed steps, one line per rank in rank order. On rank 0 "between" is the filter's
+// algebra, on a worker waiting for rank 0; "status" is waiting for the slowest rank.
+void printPhases(const MpiEnsemble& ensemble) {
+  const MpiEnsemble::PhaseTimes& times = ensemble.phaseTimes();
+  std::string line = "rank=" + std::to_string(ensemble.rank());
+  for (int k = 0; k < MpiEnsemble::kPhaseCount; ++k) {
+    const MpiEnsemble::PhaseTime& t = times.phase[k];
+    const double laps = double(std::max(1LL, k == MpiEnsemble::kBetween ? times.rounds - 1 : times.rounds));
+    char text[160];
+    std::snprintf(text, sizeof text, " %s_wall=%.4f %s_cpu=%.4f %s_faults=%.0f",
+                  MpiEnsemble::kPhaseNames[k], t.wall / laps, MpiEnsemble::kPhaseNames[k], t.cpu / laps,
+                  MpiEnsemble::kPhaseNames[k], double(t.faults) / laps);
+    line += text;
+  }
+  for (int rank = 0; rank < ensemble.workers(); ++rank) {
+    if (rank == ensemble.rank()) std::printf("%s\n", line.c_str());
+    std::fflush(stdout);
+    MPI_Barrier(MPI_COMM_WORLD);
+  }
+}
+#endif
 
 void overhead(const Settings& s) {
   // One thread for both sides: CPU time then measures work, not TBB workers spinning, and
@@ -416,11 +442,12 @@ int main(int argc, char** argv) {
       } else {
         MpiEnsemble ensemble(factory(s), MPI_COMM_WORLD);
         if (ensemble.isRoot()) {
-          runFilter(s, ensemble);
+          runFilter(s, ensemble, [&] { ensemble.resetPhaseTimes(); });
           ensemble.shutdown();
         } else {
           ensemble.serve();
         }
+        printPhases(ensemble);
       }
       MPI_Finalize();
 #else
