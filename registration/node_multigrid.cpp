@@ -213,10 +213,13 @@ SparseRowMajor galerkinProduct(const SparseRowMajor& x, const std::array<Transfe
 
 // out = α G + β M on G's pattern (M's pattern is part of it: the mass's couplings are those of
 // the prolongation, which G's diagonal already reaches), entries α g + β m as Eigen's
-// sparse sum formed them, rows in parallel.
+// sparse sum formed them. Rows in parallel, pattern copied with them (not by copying G:
+// first writes to fresh memory, page faults, are most of the cost, and this spreads them).
 void regularised(const SparseRowMajor& g, double alpha, const SparseRowMajor& m, double beta,
                  SparseRowMajor& out) {
-  out = g;
+  out.resize(g.rows(), g.cols());
+  out.resizeNonZeros(g.nonZeros());
+  std::copy(g.outerIndexPtr(), g.outerIndexPtr() + g.rows() + 1, out.outerIndexPtr());
   tbb::parallel_for(Eigen::Index{0}, g.rows(), [&](Eigen::Index row) {
     SparseRowMajor::InnerIterator mi(m, row);
     for (int e = g.outerIndexPtr()[row]; e < g.outerIndexPtr()[row + 1]; ++e) {
@@ -225,6 +228,7 @@ void regularised(const SparseRowMajor& g, double alpha, const SparseRowMajor& m,
         v = v + beta * mi.value();
         ++mi;
       }
+      out.innerIndexPtr()[e] = g.innerIndexPtr()[e];
       out.valuePtr()[e] = v;
     }
     if (mi) throw Error("registration: mass matrix couples nodes the regulariser does not");
