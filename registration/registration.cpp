@@ -12,6 +12,7 @@
 
 #include "core/error.hpp"
 #include "registration/node_multigrid.hpp"
+#include "registration/pyramid.hpp"
 
 namespace arteria {
 namespace {
@@ -434,25 +435,23 @@ class LevelProblem {
                           const RegistrationMasks& masks, const ControlGridTransform* initial) {
     const auto& w = level_.working;
     const double sigma = level_.smoothing_mm;
-    const ImageF ref_s = sigma > 0 ? gaussianSmooth(reference, sigma) : ImageF{};
-    const ImageF& r = sigma > 0 ? ref_s : reference;
+    // The reference smoothed only at the working voxels; the floating image whole, as it
+    // is sampled at the warped positions.
+    reference_ = registration_detail::smoothedSamples(reference, sigma, level_.factor).data;
     if (sigma > 0) {
-      floating_smoothed_ = gaussianSmooth(floating, sigma);
+      floating_smoothed_ = registration_detail::smoothedSamples(floating, sigma, {1, 1, 1});
       floating_ = &floating_smoothed_;
     } else {
       floating_ = &floating;
     }
     flo_mask_ = masks.floating;
-    reference_.resize(voxel_count_);
     ref_mask_.resize(voxel_count_);
     const auto& f = level_.factor;
     for (int k = 0; k < w.size[2]; ++k)
       for (int j = 0; j < w.size[1]; ++j)
-        for (int i = 0; i < w.size[0]; ++i) {
-          const std::size_t v = w.linearIndex(i, j, k);
-          reference_[v] = r.at(i * f[0], j * f[1], k * f[2]);
-          ref_mask_[v] = !masks.reference || masks.reference->at(i * f[0], j * f[1], k * f[2]);
-        }
+        for (int i = 0; i < w.size[0]; ++i)
+          ref_mask_[w.linearIndex(i, j, k)] =
+              !masks.reference || masks.reference->at(i * f[0], j * f[1], k * f[2]);
     ref_grad_.assign(voxel_count_ * dims_, 0.0f);
     for (int k = 0; k < w.size[2]; ++k)
       for (int j = 0; j < w.size[1]; ++j)
