@@ -57,7 +57,8 @@ struct ImageWriteOptions {
   bool compress = true;                       // MetaImage: zlib (NIfTI: by .gz suffix)
   // zlib level for .nii.gz and compressed MetaImage: 1 (fast) .. 9 (small). 1, as nibabel:
   // on a 256×256×128×20 int16 series level 6 (zlib's and ITK's default) made the file only
-  // 2% smaller for 3× the write time (bench/image_io.sh).
+  // 2% smaller for 3× the write time (bench/image_io.sh). Float .nii.gz are deflated with
+  // run-length matching only, unless that fails to halve them (core/nifti_io.cpp).
   int compression_level = 1;
   // 1 or 2. NIfTI-1 switches to NIfTI-2 by itself when a size exceeds 32767.
   int nifti_version = 1;

@@ -540,11 +540,12 @@ void expectIoError(const fs::path& file, const std::string& problem_word) {
   }
 }
 
-std::string gzipBytes(const std::string& plain) {
+// One gzip member of `plain`, zlib's default strategy.
+std::string gzipBytes(const std::string& plain, int level = 6) {
   uLongf size = compressBound(static_cast<uLong>(plain.size())) + 32;
   std::string out(size, '\0');
   z_stream z{};
-  deflateInit2(&z, 6, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY);
+  deflateInit2(&z, level, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY);
   z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(plain.data()));
   z.avail_in = static_cast<uInt>(plain.size());
   z.next_out = reinterpret_cast<Bytef*>(out.data());
@@ -553,6 +554,28 @@ std::string gzipBytes(const std::string& plain) {
   out.resize(z.total_out);
   deflateEnd(&z);
   return out;
+}
+
+// Float voxels are deflated with run-length matching only unless that fails to halve them
+// (then the default strategy's member is kept if smaller): a noisy image and a float mask
+// (repeated 4-byte values, which RLE cannot match) are each no larger than zlib's default
+// strategy at the same level makes them, and nibabel and we read them back exactly.
+TEST_F(ImageIoTest, FloatNiftiIsNoLargerThanTheDefaultDeflateStrategyMakesIt) {
+  ImageF noisy = obliqueImage(1, {64, 64, 32}), mask = noisy;
+  std::mt19937 rng(3);
+  std::normal_distribution<float> noise(100.0f, 10.0f);
+  for (float& v : noisy.data) v = noise(rng);
+  for (std::size_t v = 0; v < mask.data.size(); ++v) mask.data[v] = v % 4096 < 1500 ? 1.0f : 0.0f;
+  for (const auto& [name, image] : {std::pair{"noisy", &noisy}, std::pair{"mask", &mask}}) {
+    const fs::path gz = dir_ / (std::string(name) + ".nii.gz"), plain = dir_ / (std::string(name) + ".nii");
+    writeImage(gz, *image);
+    writeImage(plain, *image);
+    EXPECT_LE(fs::file_size(gz), gzipBytes(slurp(plain), 1).size()) << name;
+    EXPECT_EQ(readImage(gz).data, image->data) << name;
+    inspect(gz);
+    expectValues(image->data, readF64(dir_ / (std::string(name) + ".nii.gz.f64")), "nibabel");
+  }
+  EXPECT_LT(fs::file_size(dir_ / "mask.nii.gz"), fs::file_size(dir_ / "mask.nii") / 50);
 }
 
 TEST_F(ImageIoTest, BrokenNiftiFilesGiveIoErrorsNamingTheFile) {

@@ -502,9 +502,9 @@ void fillHeader(Header& h, const FramesToWrite& frames, const ImageWriteOptions&
 
 // Compresses `size` bytes into one complete gzip member (zlib writes no time stamp).
 std::vector<unsigned char> gzipMember(const unsigned char* data, std::size_t size, int level,
-                                      const std::filesystem::path& target) {
+                                      int strategy, const std::filesystem::path& target) {
   z_stream z{};
-  if (deflateInit2(&z, level, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) != Z_OK)
+  if (deflateInit2(&z, level, Z_DEFLATED, 15 + 16, 8, strategy) != Z_OK)
     throw IoError(target, "zlib initialisation failed");
   std::vector<unsigned char> out(deflateBound(&z, static_cast<uLong>(size)) + 32);
   z.next_in = const_cast<unsigned char*>(data);
@@ -518,6 +518,21 @@ std::vector<unsigned char> gzipMember(const unsigned char* data, std::size_t siz
   return out;
 }
 
+// One member of float voxels. Deflate's string matching (zlib's default strategy, which
+// is most of its time) finds almost nothing in float data, whose low mantissa bits are
+// noise: on arteria-register's 128³ outputs (displacement, warped, offset, gain; 48 MB)
+// run-length matching only (Z_RLE) was 3-4x faster than level 1 and 0.5-1% smaller than
+// even level 9. Repeated multi-byte values (a float mask, constant regions) are what RLE
+// cannot match; data that RLE at least halves are therefore deflated with the default
+// strategy as well, and the smaller member is kept (never larger than before).
+std::vector<unsigned char> gzipFloatMember(const unsigned char* data, std::size_t size,
+                                           int level, const std::filesystem::path& target) {
+  std::vector<unsigned char> rle = gzipMember(data, size, level, Z_RLE, target);
+  if (2 * rle.size() > size) return rle;
+  std::vector<unsigned char> lz = gzipMember(data, size, level, Z_DEFAULT_STRATEGY, target);
+  return lz.size() <= rle.size() ? lz : rle;
+}
+
 // Plain or gzip output with checked writes. Gzip output is a sequence of gzip members of
 // kMemberBytes uncompressed bytes each, compressed in parallel: gzip readers (zlib's gzread
 // as in nifti_clib and ITK, Python's gzip in nibabel, gunzip) concatenate members, and the
@@ -527,8 +542,9 @@ class Sink {
   static constexpr std::size_t kMemberBytes = std::size_t{4} << 20;
   static constexpr std::size_t kBatchMembers = 16;
 
-  Sink(const std::filesystem::path& tmp, const std::filesystem::path& target, bool gz, int level)
-      : target_(target), gz_(gz), level_(level) {
+  Sink(const std::filesystem::path& tmp, const std::filesystem::path& target, bool gz, int level,
+       bool float_voxels)
+      : target_(target), gz_(gz), float_voxels_(float_voxels), level_(level) {
     file_ = std::fopen(tmp.c_str(), "wb");
     if (!file_) throw IoError(target, std::string("cannot open for writing: ") + std::strerror(errno));
   }
@@ -560,7 +576,9 @@ class Sink {
     tbb::parallel_for(std::size_t{0}, packed.size(), [&](std::size_t m) {
       const std::size_t begin = m * kMemberBytes;
       const std::size_t size = std::min(kMemberBytes, pending_.size() - std::min(begin, pending_.size()));
-      packed[m] = gzipMember(pending_.data() + begin, size, level_, target_);
+      const unsigned char* data = pending_.data() + begin;
+      packed[m] = float_voxels_ ? gzipFloatMember(data, size, level_, target_)
+                                : gzipMember(data, size, level_, Z_DEFAULT_STRATEGY, target_);
     });
     for (const auto& member : packed) put(member.data(), member.size());
     pending_.erase(pending_.begin(),
@@ -568,7 +586,7 @@ class Sink {
   }
 
   std::filesystem::path target_;
-  bool gz_;
+  bool gz_, float_voxels_;
   int level_;
   std::FILE* file_ = nullptr;
   std::vector<unsigned char> pending_;
@@ -586,7 +604,9 @@ void writeNifti(const std::filesystem::path& target, const std::filesystem::path
   if (frames.frames.size() > 32767 || nc > 32767) version = 2;
 
   if (!hostIsLittleEndian()) throw IoError(target, "big-endian hosts are not supported");
-  Sink sink(tmp, target, isGzipName(target), options.compression_level);
+  const bool float_voxels =
+      options.pixel_type == PixelType::Float32 || options.pixel_type == PixelType::Float64;
+  Sink sink(tmp, target, isGzipName(target), options.compression_level, float_voxels);
   auto emit = [&](auto header) {
     fillHeader(header, frames, options);
     sink.write(&header, sizeof header);
