@@ -44,7 +44,7 @@ for run in "stencil 50" "elements 2"; do
     s=$("$exe" --mode engine --model "$model" --engine serial --n 1000000 --p $p --sweeps "$sweeps" --steps 3)
     t=$("$exe" --mode engine --model "$model" --engine threads --workers 2 --n 1000000 --p $p --sweeps "$sweeps" --steps 3)
     m=$(mpi --mode engine --model "$model" --engine mpi --n 1000000 --p $p --sweeps "$sweeps" --steps 3)
-    for l in "$s" "$t" "$m"; do echo "   $l"; done
+    for l in "$s" "$t" "$m"; do sed 's/^/   /' <<<"$l"; done  # mpi: + a phase line per rank
     ts=$(field "$s" step_seconds)
     st=$(ratio "$ts" "$(field "$t" step_seconds)"); sm=$(ratio "$ts" "$(field "$m" step_seconds)")
     same_t=$([[ $(field "$s" theta0) == $(field "$t" theta0) ]] && echo same || echo DIFFERENT)

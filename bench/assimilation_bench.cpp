@@ -5,7 +5,8 @@
 //       the filter's own cost per step (the one pass that forms x⁻, L, x⁺ and the next
 //       particles, and the analysis) against one model step, one thread, CPU time;
 //   assimilation_bench --mode engine --engine serial|threads|mpi [--workers 2] ...
-//       wall time per filter step with one ensemble engine (run under mpirun for mpi);
+//       wall time per filter step with one ensemble engine (run under mpirun for mpi, which
+//       adds a line per rank: where its time went in each phase of a round);
 //   assimilation_bench --mode ceiling [--workers 2] ...
 //       the same particle propagations by 1 and by `workers` model instances at once, as
 //       threads and as processes, with no filter: what the machine allows an engine;
@@ -244,21 +245,22 @@ ModelFactory factory(const Settings& s) {
   return [side, s] { return std::make_unique<DiffusionCube>(side, s.p, s.sweeps); };
 }
 
-// Runs `steps` filter steps and prints the wall and CPU time (this process, all threads) per
-// step; `warmed_up` is called after the first, untimed step.
+// Runs `steps` filter steps and prints, per timed step, the wall and CPU time (this process,
+// all threads) and the wall time of the filter's algebra; `warmed_up` is called after the
+// first, untimed step.
 void runFilter(const Settings& s, Ensemble& ensemble, const std::function<void()>& warmed_up = {}) {
   const ModelFactory f = factory(s);
   RoukfFilter filter(f, ensemble);
   filter.step(1e-3);  // warm-up: instances are created, pages touched
   if (warmed_up) warmed_up();
-  const double t0 = now(), c0 = cpuNow();
+  const double t0 = now(), c0 = cpuNow(), filter0 = filter.summary().filter_seconds;
   for (int k = 2; k <= s.steps + 1; ++k) filter.step(k * 1e-3);
   const double per_step = (now() - t0) / s.steps, cpu_per_step = (cpuNow() - c0) / s.steps;
   std::printf("model=%s engine=%s workers=%d particles=%d n=%zu p=%d sweeps=%d step_seconds=%.4f "
               "step_cpu=%.4f filter_seconds_per_step=%.4f theta0=%.17g\n",
               s.model.c_str(), ensemble.engine().c_str(), ensemble.workers(), filter.sigmaPoints().count(),
               static_cast<std::size_t>(filter.state().size()), s.p, s.sweeps, per_step, cpu_per_step,
-              filter.summary().filter_seconds / (s.steps + 1), filter.theta()[0]);
+              (filter.summary().filter_seconds - filter0) / s.steps, filter.theta()[0]);
 }
 
 #ifdef ARTERIA_HAVE_MPI
