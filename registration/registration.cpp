@@ -154,8 +154,10 @@ class LevelProblem {
   std::size_t size() const { return node_count_ * unknowns_; }
 
   // Warps F by the current field, forms the per-voxel linearisation; returns the RMS
-  // residual over the overlap. `x` holds node values in solver units.
-  double linearise(const std::vector<double>& x) {
+  // residual over the overlap. `x` holds node values in solver units. `resample` false:
+  // only the intensity unknowns changed since the last call, so F∘T and the overlap are
+  // kept (the trilinear sampling of F is most of this pass) and only s is formed anew.
+  double linearise(const std::vector<double>& x, bool resample = true) {
     const auto& g = level_.working;
     const Mat3 m = g.indexToPhysicalMatrix();
     const Mat3 to_f = floating_->geometry.indexToPhysicalMatrix().inverse();
@@ -174,21 +176,23 @@ class LevelProblem {
           forCorners(i, j, k, [&](std::size_t n, double wgt, int) {
             for (int c = 0; c < B; ++c) u[c] += wgt * x[n * B + c];
           });
-          Vec3 q = g.origin + m * Vec3(i, j, k);
-          for (int a = 0; a < dims_; ++a) q += g.direction.col(a) * u[a];
-          if (!base_u_.empty())
-            q += Vec3(base_u_[3 * v], base_u_[3 * v + 1], base_u_[3 * v + 2]);
-          bool inside = false;
-          warped_[v] = static_cast<float>(sampleClamped(*floating_, to_f * (q - f_origin), &inside));
-          if (inside && flo_mask_) {
-            const Vec3 mi = mask_to_f * (q - flo_mask_->geometry.origin);
-            const auto& ms = flo_mask_->geometry.size;
-            int ii[3];
-            for (int a = 0; a < 3; ++a)
-              ii[a] = std::clamp(static_cast<int>(std::lround(mi[a])), 0, ms[a] - 1);
-            inside = flo_mask_->at(ii[0], ii[1], ii[2]) != 0;
+          if (resample) {
+            Vec3 q = g.origin + m * Vec3(i, j, k);
+            for (int a = 0; a < dims_; ++a) q += g.direction.col(a) * u[a];
+            if (!base_u_.empty())
+              q += Vec3(base_u_[3 * v], base_u_[3 * v + 1], base_u_[3 * v + 2]);
+            bool inside = false;
+            warped_[v] = static_cast<float>(sampleClamped(*floating_, to_f * (q - f_origin), &inside));
+            if (inside && flo_mask_) {
+              const Vec3 mi = mask_to_f * (q - flo_mask_->geometry.origin);
+              const auto& ms = flo_mask_->geometry.size;
+              int ii[3];
+              for (int a = 0; a < 3; ++a)
+                ii[a] = std::clamp(static_cast<int>(std::lround(mi[a])), 0, ms[a] - 1);
+              inside = flo_mask_->at(ii[0], ii[1], ii[2]) != 0;
+            }
+            valid_[v] = inside && ref_mask_[v];
           }
-          valid_[v] = inside && ref_mask_[v];
           double s = base_s_.empty() ? 0.0 : base_s_[v];
           if (options_.intensity) s += sigma_ * u[dims_];
           offset_[v] = static_cast<float>(s);
@@ -807,7 +811,7 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
     const double sigma = options.intensity ? problem.chooseIntensityScale() : 1.0;
     if (options.intensity) {
       for (std::size_t n = 0; n < problem.nodeCount(); ++n) x[n * B + dims] /= sigma;
-      rms = problem.linearise(x);
+      rms = problem.linearise(x, /*resample=*/false);
     }
     ls.intensity_scale = options.intensity ? sigma : 0.0;
     std::vector<double> rhs, delta, reg;
