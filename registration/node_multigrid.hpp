@@ -20,6 +20,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <memory>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace arteria::registration_detail {
@@ -39,6 +42,28 @@ SparseRowMajor mirroredLaplacianSquared(const std::array<int, 3>& nodes,
 // stored; a backward block is the transpose of the forward block stored at the neighbour.
 inline constexpr int kStoredOffsets = 14;
 
+// std::allocator whose vector::resize leaves new elements uninitialised: the assembly of
+// the blocks zeroes them itself, in parallel (registration.cpp).
+template <class T>
+struct UninitialisedAllocator : std::allocator<T> {
+  template <class U>
+  struct rebind {
+    using other = UninitialisedAllocator<U>;
+  };
+  UninitialisedAllocator() = default;
+  template <class U>
+  UninitialisedAllocator(const UninitialisedAllocator<U>&) {}
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+using BlockStorage = std::vector<float, UninitialisedAllocator<float>>;
+
 struct NodeOperator {
   std::array<int, 3> nodes{1, 1, 1};
   int unknowns = 4;  // B
@@ -48,7 +73,7 @@ struct NodeOperator {
   // tolerance, and the matrix stays exactly symmetric because each pair is stored once.
   // Every block must itself be symmetric, as the data term's are (each voxel adds
   // w_n w_m a aᵀ to block (n, m)): the products use a block for its transpose.
-  std::vector<float> blocks;
+  BlockStorage blocks;
   // Scalar node matrices, one per distinct component weight: λ w_c G + ε M.
   std::vector<SparseRowMajor> scalar;
   std::array<int, 4> scalar_of_component{0, 0, 0, 0};

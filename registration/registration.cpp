@@ -268,10 +268,14 @@ class LevelProblem {
   // Cells run in slabs along the outermost axis, two colours (slabs of one colour share
   // no node), each slab sequential: the same sums at any thread count.
   void assembleSystem(const std::array<AxisTable, 3>& axes, const std::array<int, 3>& nodes,
-                      std::vector<float>& blocks, std::vector<double>* rhs) const {
+                      registration_detail::BlockStorage& blocks, std::vector<double>* rhs) const {
     const int B = unknowns_, BB = B * B, K = B * (B + 1) / 2;
     const std::size_t count = std::size_t(nodes[0]) * nodes[1] * nodes[2];
-    blocks.assign(count * registration_detail::kStoredOffsets * BB, 0.0f);
+    // Not zeroed here but plane by plane in the slabs below, each just before its first
+    // sum: in parallel and while in cache. A sequential fill of the 246 MiB at 65³ nodes
+    // (with the page faults of first touch) made the final level of a 128³ run 0.25 s
+    // (6 %) longer.
+    blocks.resize(count * registration_detail::kStoredOffsets * BB);
     if (rhs) rhs->assign(count * B, 0.0);
     int pair_index[4][4];
     for (int p = 0, idx = 0; p < B; ++p)
@@ -289,11 +293,24 @@ class LevelProblem {
     const int slab_axis = slab_axis_;
     const int inner_axis = slab_axis == 2 ? 1 : 2;  // in 2D the "inner" axis z has one cell
     const std::size_t sy = nodes[0], sz = std::size_t(nodes[0]) * nodes[1];
+    // Node planes across the slab axis are contiguous (in 2D the z extent is 1). Slab s of
+    // colour 0 is the first to touch planes 2s and 2s + 1, which no other slab of its
+    // colour touches; a last plane beyond them (an even cell count) is zeroed first.
+    const std::size_t plane_floats =
+        (slab_axis == 2 ? sz : sy) * registration_detail::kStoredOffsets * BB;
+    auto zeroPlanes = [&](int first, int last) {
+      last = std::min(last, nodes[slab_axis] - 1);
+      if (first <= last)
+        std::fill(blocks.begin() + first * plane_floats,
+                  blocks.begin() + (last + 1) * plane_floats, 0.0f);
+    };
+    zeroPlanes(2 * ((cells[slab_axis] + 1) / 2), nodes[slab_axis] - 1);
     for (int colour = 0; colour < 2; ++colour) {
       const int slabs = (cells[slab_axis] - colour + 1) / 2;
       tbb::parallel_for(0, slabs, [&](int s_idx) {
         std::array<int, 3> cell{0, 0, 0};
         cell[slab_axis] = 2 * s_idx + colour;
+        if (colour == 0) zeroPlanes(cell[slab_axis], cell[slab_axis] + 1);
         double sxyz[3][3][3][10], sxy[3][3][10], sx[3][10];
         double gxyz[2][2][2][4], gxy[2][2][4], gx[2][4];
         for (cell[inner_axis] = 0; cell[inner_axis] < cells[inner_axis]; ++cell[inner_axis])
