@@ -252,6 +252,18 @@ ImageF resample(const ImageF& source, const ImageGeometry& target, Interpolation
   return out;
 }
 
+std::vector<double> gaussianKernel(double sigma) {
+  const int radius = static_cast<int>(std::ceil(4.0 * sigma));
+  std::vector<double> kernel(2 * radius + 1);
+  double total = 0;
+  for (int r = -radius; r <= radius; ++r)
+    total += kernel[r + radius] = std::exp(-0.5 * r * r / (sigma * sigma));
+  for (double& k : kernel) k /= total;
+  return kernel;
+}
+
+int mirrorIndexHalfSample(int i, int n) { return mirrorIndex(i, n); }
+
 ImageF gaussianSmooth(const ImageF& image, double sigma_mm) {
   if (!(sigma_mm >= 0) || !std::isfinite(sigma_mm))
     throw InvalidOption("sigma", "must be a non-negative number of mm");
@@ -265,12 +277,8 @@ ImageF gaussianSmooth(const ImageF& image, double sigma_mm) {
     const int n = g.size[axis];
     const double sigma = sigma_mm / g.spacing[axis];
     if (n < 2 || sigma < 1e-3) continue;
-    const int radius = static_cast<int>(std::ceil(4.0 * sigma));
-    std::vector<double> kernel(2 * radius + 1);
-    double total = 0;
-    for (int r = -radius; r <= radius; ++r)
-      total += kernel[r + radius] = std::exp(-0.5 * r * r / (sigma * sigma));
-    for (double& k : kernel) k /= total;
+    const std::vector<double> kernel = gaussianKernel(sigma);
+    const int radius = static_cast<int>(kernel.size() / 2);
     const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
     const int lines = g.size[a1] * g.size[a2];
     tbb::parallel_for(0, lines, [&](int line) {

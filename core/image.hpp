@@ -126,6 +126,13 @@ ImageF resample(const ImageF& source, const ImageGeometry& target,
 // mirrored boundaries. Components are smoothed independently.
 ImageF gaussianSmooth(const ImageF& image, double sigma_mm);
 
+// gaussianSmooth's pieces, for code that must match it bit for bit (the registration's
+// pyramid samples it at subsampled voxels only): the normalised taps for `sigma_voxels`
+// (radius ⌈4σ⌉, tap r at index r + radius), and its edge rule, half-sample symmetric
+// reflection of index i into [0, n) (−1 → 0, n → n − 1).
+std::vector<double> gaussianKernel(double sigma_voxels);
+int mirrorIndexHalfSample(int i, int n);
+
 struct ImageStatistics {
   std::size_t count = 0;  // finite voxels counted (inside the mask if given)
   std::size_t nan_count = 0;

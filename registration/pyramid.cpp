@@ -12,15 +12,6 @@
 namespace arteria::registration_detail {
 namespace {
 
-// Half-sample symmetric reflection into [0, n) (−1 → 0, n → n−1), gaussianSmooth's edges.
-int mirrorIndex(int i, int n) {
-  if (n == 1) return 0;
-  const int period = 2 * n;
-  i %= period;
-  if (i < 0) i += period;
-  return i < n ? i : period - 1 - i;
-}
-
 // One separable pass over an array laid out [outer][n][inner] (the pass axis has n
 // samples, `inner` is the product of the faster axes' extents): out[o][x][c] =
 // Σ_r kernel[r] · in[o][source[x·step + r]][c] for x < m, r ascending from a zero sum, as
@@ -78,16 +69,12 @@ ImageF smoothedSamples(const ImageF& image, double sigma_mm, const std::array<in
     for (int a = 0; a < axis; ++a) inner *= extent[a];
     for (int a = axis + 1; a < 3; ++a) outer *= extent[a];
     const double sigma = sigma_mm / g.spacing[axis];
-    if (n >= 2 && sigma >= 1e-3) {  // gaussianSmooth's kernel, formed by the same expressions
-      const int radius = static_cast<int>(std::ceil(4.0 * sigma));
-      std::vector<double> kernel(2 * radius + 1);
-      double total = 0;
-      for (int r = -radius; r <= radius; ++r)
-        total += kernel[r + radius] = std::exp(-0.5 * r * r / (sigma * sigma));
-      for (double& k : kernel) k /= total;
+    if (n >= 2 && sigma >= 1e-3) {  // gaussianSmooth's kernel and edges
+      const std::vector<double> kernel = gaussianKernel(sigma);
+      const int radius = static_cast<int>(kernel.size() / 2);
       std::vector<int> source(n + 2 * radius);
       for (int p = 0; p < static_cast<int>(source.size()); ++p)
-        source[p] = mirrorIndex(p - radius, n);
+        source[p] = mirrorIndexHalfSample(p - radius, n);
       pass(values, next, outer, n, inner, m, step, kernel, source);
       values.swap(next);
     } else if (step > 1) {  // only subsampled (a copy: a sum would turn −0 into +0)
