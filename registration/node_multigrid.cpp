@@ -3,6 +3,8 @@
 #include <Eigen/Cholesky>
 
 #include <cstdint>
+#include <cstring>
+#include <unordered_map>
 
 #include "core/error.hpp"
 
@@ -235,6 +237,65 @@ void regularised(const SparseRowMajor& g, double alpha, const SparseRowMajor& m,
   });
 }
 
+// The rows of `m` by kind (NodeOperator::RowKinds): a row's kind is the first earlier row
+// with the same length, column offsets and value bits. Hashes in parallel, kinds assigned
+// in row order. Gives up (empty) beyond `max_kinds` kinds.
+NodeOperator::RowKinds compressRows(const SparseRowMajor& m, std::size_t max_kinds) {
+  const long rows = m.rows();
+  const int* outer = m.outerIndexPtr();
+  const int* col = m.innerIndexPtr();
+  const double* value = m.valuePtr();
+  std::vector<std::uint64_t> hash(rows);
+  tbb::parallel_for(long{0}, rows, [&](long n) {
+    std::uint64_t h = 1469598103934665603ull;
+    auto mix = [&](std::uint64_t v) { h = (h ^ v) * 1099511628211ull; };
+    mix(std::uint64_t(outer[n + 1] - outer[n]));
+    for (int e = outer[n]; e < outer[n + 1]; ++e) {
+      mix(std::uint64_t(long(col[e]) - n));
+      std::uint64_t bits;
+      std::memcpy(&bits, &value[e], sizeof bits);
+      mix(bits);
+    }
+    hash[n] = h;
+  });
+  NodeOperator::RowKinds k;
+  k.kind.resize(rows);
+  k.begin.push_back(0);
+  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> seen;
+  auto same = [&](long n, std::uint32_t kind) {
+    const int len = outer[n + 1] - outer[n];
+    if (k.begin[kind + 1] - k.begin[kind] != len) return false;
+    for (int q = 0; q < len; ++q) {
+      const int e = outer[n] + q, f = k.begin[kind] + q;
+      if (long(col[e]) - n != k.offset[f] ||
+          std::memcmp(&value[e], &k.value[f], sizeof(double)) != 0)
+        return false;
+    }
+    return true;
+  };
+  for (long n = 0; n < rows; ++n) {
+    auto& candidates = seen[hash[n]];
+    bool found = false;
+    for (std::uint32_t c : candidates)
+      if (same(n, c)) {
+        k.kind[n] = c;
+        found = true;
+        break;
+      }
+    if (found) continue;
+    const auto c = static_cast<std::uint32_t>(k.begin.size() - 1);
+    if (c >= max_kinds) return {};
+    for (int e = outer[n]; e < outer[n + 1]; ++e) {
+      k.offset.push_back(long(col[e]) - n);
+      k.value.push_back(value[e]);
+    }
+    k.begin.push_back(static_cast<int>(k.offset.size()));
+    candidates.push_back(c);
+    k.kind[n] = c;
+  }
+  return k;
+}
+
 }  // namespace
 
 SparseRowMajor mirroredLaplacianSquared(const std::array<int, 3>& s,
@@ -351,7 +412,14 @@ struct RowKernel {
           for (int c = 0; c < B; ++c)
             for (int r = 0; r < B; ++r) acc[r] += blk[c * B + r] * xm[c];
         }
-    if (op.scalar.size() == 1) {
+    if (op.scalar.size() == 1 && !op.scalar_rows.empty()) {
+      const NodeOperator::RowKinds& rk = op.scalar_rows[0];
+      const std::uint32_t kind = rk.kind[n];
+      for (int e = rk.begin[kind]; e < rk.begin[kind + 1]; ++e) {
+        const double* xm = x + (long(n) + rk.offset[e]) * B;
+        for (int c = 0; c < B; ++c) acc[c] += rk.value[e] * xm[c];
+      }
+    } else if (op.scalar.size() == 1) {
       const SparseRowMajor& m = op.scalar[0];
       const double* value = m.valuePtr();
       const int* col = m.innerIndexPtr();
@@ -459,6 +527,13 @@ void NodeMultigrid::setRegularisation(double lambda, double epsilon,
       }
       op.scalar_of_component[c] = static_cast<int>(it - distinct.begin());
     }
+    // By kind only with one matrix (the default: equal weights); a stencil has ~5 kinds
+    // per axis, so a cap of an eighth of the rows only stops degenerate grids.
+    op.scalar_rows.clear();
+    if (op.scalar.size() == 1) {
+      auto kinds = compressRows(op.scalar[0], std::max<std::size_t>(op.nodeCount() / 8, 1));
+      if (!kinds.kind.empty()) op.scalar_rows.push_back(std::move(kinds));
+    }
   }
 }
 
@@ -497,7 +572,7 @@ void NodeMultigrid::finalise() {
 }
 
 void NodeMultigrid::sweep(int level, const std::vector<double>& b, std::vector<double>& x,
-                          bool forward) const {
+                          bool forward, std::vector<double>* residual) const {
   const NodeOperator& op = ops_[level];
   const int nb = op.unknowns, bb = nb * nb;
   const auto& s = op.nodes;
@@ -519,6 +594,19 @@ void NodeMultigrid::sweep(int level, const std::vector<double>& b, std::vector<d
       x[n * nb + r] += d;
     }
   };
+  // b − A x on plane k, once no later step of the sweep changes x within the stencil's
+  // reach of it (radius 2: the two planes after it in sweep order are done).
+  auto residualPlane = [&](int k) {
+    tbb::parallel_for(0, s[1], [&](int r) {
+      const std::size_t first = k * plane + std::size_t(r) * row;
+      for (std::size_t n = first; n < first + row; ++n) {
+        double ax[4];
+        op.applyRow(n, x.data(), ax);
+        for (int c = 0; c < nb; ++c) (*residual)[n * nb + c] = b[n * nb + c] - ax[c];
+      }
+    });
+  };
+  if (residual) residual->resize(op.size());
   for (int step_k = 0; step_k < s[2]; ++step_k) {
     const int k = forward ? step_k : s[2] - 1 - step_k;
     for (int step = 0; step < period; ++step) {
@@ -532,41 +620,49 @@ void NodeMultigrid::sweep(int level, const std::vector<double>& b, std::vector<d
           for (std::size_t n = first + row; n-- > first;) update(n);
       });
     }
+    if (residual && step_k >= 2) residualPlane(forward ? k - 2 : k + 2);
   }
+  if (residual)
+    for (int step_k = std::max(s[2] - 2, 0); step_k < s[2]; ++step_k)
+      residualPlane(forward ? step_k : s[2] - 1 - step_k);
 }
 
 void NodeMultigrid::cycle(int level, const std::vector<double>& b, std::vector<double>& x,
-                          int sweeps) const {
+                          int sweeps, std::vector<double>* residual) const {
   const NodeOperator& op = ops_[level];
   if (level + 1 == levels() && coarsest_direct_) {
     const Eigen::VectorXd sol = coarsest_.solve(Eigen::Map<const Eigen::VectorXd>(b.data(), b.size()));
     x.assign(sol.data(), sol.data() + sol.size());
+    if (residual) {
+      op.apply(x, *residual);
+      for (std::size_t i = 0; i < residual->size(); ++i) (*residual)[i] = b[i] - (*residual)[i];
+    }
     return;
   }
   x.assign(op.size(), 0.0);
-  for (int s = 0; s < sweeps; ++s) sweep(level, b, x, true);
   if (level + 1 == levels()) {  // no coarser grid: smoothing only, still symmetric
-    for (int s = 0; s < sweeps; ++s) sweep(level, b, x, false);
+    for (int s = 0; s < sweeps; ++s) sweep(level, b, x, true);
+    for (int s = 0; s < sweeps; ++s) sweep(level, b, x, false, s + 1 == sweeps ? residual : nullptr);
     return;
   }
   auto& [ax, bc, xc, correction, rc, ec] = scratch_[level];
-  op.apply(x, ax);
-  tbb::parallel_for(std::size_t{0}, ax.size(), [&](std::size_t i) { ax[i] = b[i] - ax[i]; });
+  // ax = b − A x, formed by the last forward sweep.
+  for (int s = 0; s < sweeps; ++s) sweep(level, b, x, true, s + 1 == sweeps ? &ax : nullptr);
   applyTransfer(restrict_[level], ops_[level + 1].nodes, op.nodes, ax, bc, op.unknowns);
-  cycle(level + 1, bc, xc, sweeps);
   // W-cycle: a second coarse cycle on the coarse residual. Trilinear transfer is too
   // low-order for the biharmonic regulariser (orders 2 + 2 ≯ 4), so one coarse visit per
   // level lets the convergence degrade with the grid size; coarse levels have 1/8 of the
-  // nodes, so the second visit costs little.
-  if (level + 2 < levels()) {
-    ops_[level + 1].apply(xc, rc);
-    for (std::size_t i = 0; i < rc.size(); ++i) rc[i] = bc[i] - rc[i];
+  // nodes, so the second visit costs little. Its residual rc = bc − A xc comes from the
+  // first visit's last sweep.
+  const bool second = level + 2 < levels();
+  cycle(level + 1, bc, xc, sweeps, second ? &rc : nullptr);
+  if (second) {
     cycle(level + 1, rc, ec, sweeps);
     for (std::size_t i = 0; i < xc.size(); ++i) xc[i] += ec[i];
   }
   applyTransfer(prolong_[level], op.nodes, ops_[level + 1].nodes, xc, correction, op.unknowns);
   tbb::parallel_for(std::size_t{0}, x.size(), [&](std::size_t i) { x[i] += correction[i]; });
-  for (int s = 0; s < sweeps; ++s) sweep(level, b, x, false);
+  for (int s = 0; s < sweeps; ++s) sweep(level, b, x, false, s + 1 == sweeps ? residual : nullptr);
 }
 
 void NodeMultigrid::vcycle(const std::vector<double>& r, std::vector<double>& z, int sweeps) const {

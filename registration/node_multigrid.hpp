@@ -20,6 +20,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <memory>
 #include <type_traits>
 #include <utility>
@@ -77,6 +78,18 @@ struct NodeOperator {
   // Scalar node matrices, one per distinct component weight: λ w_c G + ε M.
   std::vector<SparseRowMajor> scalar;
   std::array<int, 4> scalar_of_component{0, 0, 0, 0};
+  // The same matrices by row kind (compressRows): rows equal to the bit in their column
+  // offsets and values — all interior rows of a grid's stencil — are stored once, so the
+  // products read a kind index per node instead of ~25 (column, value) pairs (300 of the
+  // ~1200 bytes a row product reads at 65³ nodes). Empty where a matrix has too many
+  // kinds; then the products read `scalar` (the same values in the same order).
+  struct RowKinds {
+    std::vector<std::uint32_t> kind;  // per row
+    std::vector<int> begin;           // per kind, its first entry; kinds + 1 values
+    std::vector<long> offset;         // column − row
+    std::vector<double> value;
+  };
+  std::vector<RowKinds> scalar_rows;
 
   std::size_t nodeCount() const {
     return static_cast<std::size_t>(nodes[0]) * nodes[1] * nodes[2];
@@ -128,8 +141,13 @@ class NodeMultigrid {
   void blockJacobi(const std::vector<double>& r, std::vector<double>& z) const;
 
  private:
-  void cycle(int level, const std::vector<double>& b, std::vector<double>& x, int sweeps) const;
-  void sweep(int level, const std::vector<double>& b, std::vector<double>& x, bool forward) const;
+  // `residual`, if given, receives b − A x at the returned x: the callers' next step,
+  // formed inside the last sweep plane by plane while that plane's blocks are in cache
+  // (the same row products on the same x, so the same bits as a separate product).
+  void cycle(int level, const std::vector<double>& b, std::vector<double>& x, int sweeps,
+             std::vector<double>* residual = nullptr) const;
+  void sweep(int level, const std::vector<double>& b, std::vector<double>& x, bool forward,
+             std::vector<double>* residual = nullptr) const;
 
   std::vector<NodeOperator> ops_;
   std::vector<std::array<int, 3>> factor_;

@@ -278,5 +278,46 @@ TEST(NodeMultigrid, BitIdenticalAtAnyThreadCount) {
   EXPECT_EQ(solve(1), solve(4));
 }
 
+// Equal component weights (the default): one scalar matrix, whose rows the products read
+// by kind. They must give the bits the sparse rows give, also on the Galerkin levels and
+// in 2D, and the multigrid PCG must stay the same at any thread count.
+TEST(NodeMultigrid, RowKindsGiveTheSparseRowsBits) {
+  for (const std::array<int, 3>& nodes : {std::array<int, 3>{19, 15, 13}, std::array<int, 3>{33, 21, 1}}) {
+    SparseRowMajor g = biharmonic(nodes);
+    NodeMultigrid mg(nodes, 4, g, 64);
+    std::mt19937 rng(3);
+    const auto samples = randomSamples(nodes, 6, 1.0, rng);
+    for (int l = 0; l < mg.levels(); ++l) assembleData(mg.op(l), samples, mg.spacingFactor(l));
+    mg.setRegularisation(50.0, 1e-6, {1.0, 1.0, 1.0, 1.0});
+    mg.finalise();
+    ASSERT_FALSE(mg.op(0).scalar_rows.empty());
+    EXPECT_LT(mg.op(0).scalar_rows[0].begin.size(), 200u);  // 5 kinds per axis, at most
+    for (int l = 0; l < mg.levels(); ++l) {
+      NodeOperator& op = mg.op(l);
+      const auto x = randomVector(op.size(), 11 + l);
+      std::vector<double> by_kind, by_row;
+      op.apply(x, by_kind);
+      const auto kinds = op.scalar_rows;
+      op.scalar_rows.clear();
+      op.apply(x, by_row);
+      op.scalar_rows = kinds;
+      ASSERT_EQ(by_kind.size(), by_row.size());
+      EXPECT_EQ(std::memcmp(by_kind.data(), by_row.data(), by_row.size() * sizeof(double)), 0)
+          << "level " << l;
+    }
+    auto solve = [&](int threads) {
+      tbb::task_arena arena(threads);
+      std::vector<double> x;
+      arena.execute([&] {
+        const auto b = randomVector(mg.op(0).size(), 8);
+        conjugateGradients(mg.op(0), b, x, 1e-8, 100,
+                           [&](const auto& r, auto& z) { mg.vcycle(r, z); });
+      });
+      return x;
+    };
+    EXPECT_EQ(solve(1), solve(2));
+  }
+}
+
 }  // namespace
 }  // namespace arteria::registration_detail
