@@ -186,11 +186,8 @@ void requireUsableOptions(const SegmentationOptions& options, const ImageSeries&
     throw InvalidOption("--frame-ref", std::to_string(options.reference_frame) +
                                            " is not a frame of the series (0.." +
                                            std::to_string(series.frameCount() - 1) + ")");
-  if (options.temporal_rank.rank > static_cast<int>(series.frameCount()) - 1)
-    throw InvalidOption("--temporal-rank", std::to_string(options.temporal_rank.rank) +
-                                               " modes asked of " + std::to_string(series.frameCount()) +
-                                               " frames (at most " +
-                                               std::to_string(series.frameCount() - 1) + ")");
+  if (auto p = options.temporal_rank.validate(series.frameCount()); !p.empty())
+    throw InvalidOption("--temporal-rank", p);
 }
 
 ImageF buildReferenceImage(const ImageSeries& series, int reference_frame,

@@ -15,16 +15,22 @@ std::string TemporalRankOptions::validate() const {
   return {};
 }
 
+std::string TemporalRankOptions::validate(std::size_t frames) const {
+  if (auto p = validate(); !p.empty()) return p;
+  const long most = static_cast<long>(frames) - 1;
+  if (rank > most)
+    return std::to_string(rank) + " modes asked of " + std::to_string(frames) + " frames (at most " +
+           std::to_string(most) + ")";
+  return {};
+}
+
 TemporalRankSummary truncateTemporalRank(std::vector<std::vector<Vec3>>& frames,
                                          const TemporalRankOptions& options) {
   if (auto p = options.validate(); !p.empty()) throw InvalidOption("--temporal-rank", p);
   TemporalRankSummary summary;
   const Eigen::Index f_count = static_cast<Eigen::Index>(frames.size());
   if (f_count < 2 || options.rank == 0) return summary;
-  if (options.rank > f_count - 1)
-    throw InvalidOption("--temporal-rank", std::to_string(options.rank) + " modes asked of " +
-                                               std::to_string(f_count) + " frames (at most " +
-                                               std::to_string(f_count - 1) + ")");
+  if (auto p = options.validate(frames.size()); !p.empty()) throw InvalidOption("--temporal-rank", p);
   const std::size_t nodes = frames[0].size();
   for (const auto& frame : frames)
     if (frame.size() != nodes) throw InvalidInput("surface series", "frames of different node counts");

@@ -35,6 +35,8 @@ struct TemporalRankOptions {
   int min_frames = 6;
 
   std::string validate() const;  // empty if usable
+  // The same, and a rank the centred matrix of `frames` frames has (at most frames − 1).
+  std::string validate(std::size_t frames) const;
 };
 
 struct TemporalRankSummary {
