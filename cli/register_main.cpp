@@ -102,6 +102,10 @@ int main(int argc, char** argv) {
                  "Stop a level when an iteration lowers the objective by at most this fraction of "
                  "the level's first iteration's decrease (0 = never)")
       ->capture_default_str();
+  app.add_option("--pcg-tolerance", options.pcg_relative_tolerance,
+                 "Relative residual each Gauss-Newton step is solved to")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
 
   auto* apply = app.add_subcommand("apply", "Carry an image, points or a mesh through a "
                                             "displacement field written by arteria-register");

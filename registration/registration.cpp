@@ -725,7 +725,9 @@ std::string RegistrationOptions::validate() const {
     return "objective_tolerance must be in [0, 1)";
   if (max_iterations < 1) return "max_iterations must be at least 1";
   if (!(pyramid_smoothing >= 0) || !(final_smoothing_mm >= 0)) return "smoothing must be >= 0";
-  if (pcg_max_iterations < 1 || !(pcg_relative_tolerance > 0)) return "PCG limits must be positive";
+  if (pcg_max_iterations < 1) return "pcg_max_iterations must be at least 1";
+  if (!(pcg_relative_tolerance > 0 && pcg_relative_tolerance < 1))
+    return "pcg_relative_tolerance must be in (0, 1)";
   if (multigrid_sweeps < 1) return "multigrid_sweeps must be at least 1";
   return {};
 }

@@ -80,10 +80,12 @@ struct RegistrationOptions {
   LinearSolver solver = LinearSolver::Auto;
   int direct_max_unknowns = 0;
   int pcg_max_iterations = 40;
-  // Inexact Gauss-Newton: each step is solved to this relative residual. 10⁻² instead of
-  // 10⁻³ halves the PCG iterations and moves the bench fields by < 0.001 mm (the
-  // linearisation error of a step is far larger than 1 %).
-  double pcg_relative_tolerance = 1e-2;
+  // Inexact Gauss-Newton: each step is solved to this relative residual (the forcing term
+  // of inexact Newton methods). 10⁻¹ instead of 10⁻² halves the PCG iterations again (4 → 2
+  // per step at 128³) and moves the bench fields' endpoint error by ≤ 0.001 mm; the
+  // linearisation error of a step is larger than 10 % of its residual (docs/registration.md).
+  // The segmentation keeps 10⁻², its amplitudes being measured to 1 % (segment_series.hpp).
+  double pcg_relative_tolerance = 1e-1;
   PcgPreconditioner preconditioner = PcgPreconditioner::Multigrid;
   // Block Gauss-Seidel sweeps before and after each coarse correction of the V-cycle.
   int multigrid_sweeps = 1;

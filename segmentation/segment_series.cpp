@@ -158,8 +158,14 @@ std::string SegmentationOptions::validate() const {
   return {};
 }
 
-RegistrationOptions SegmentationOptions::defaultFrameRegistration() {
+RegistrationOptions SegmentationOptions::segmentationRegistration() {
   RegistrationOptions o;
+  o.pcg_relative_tolerance = 1e-2;
+  return o;
+}
+
+RegistrationOptions SegmentationOptions::defaultFrameRegistration() {
+  RegistrationOptions o = segmentationRegistration();
   o.grid_start = -8.0;
   o.grid_final = -4.0;
   o.lambda = 10.0;

@@ -37,9 +37,9 @@ struct SegmentationOptions {
   RegistrationOptions frame_registration = defaultFrameRegistration();
   // Registration of the template to the reference (step 2): a synthetic image against a
   // real one, with a larger and less regular deformation (e.g. a coarctation).
-  // Defaults: the registration's own (grid 16 -> 2 voxels); the frame defaults measured
-  // worse here (docs/segmentation.md).
-  RegistrationOptions template_registration;
+  // Defaults: the registration's own grids (16 -> 2 voxels; the frame defaults measured
+  // worse here, docs/segmentation.md), with the segmentation's solver tolerance.
+  RegistrationOptions template_registration = segmentationRegistration();
   // The cylinder template (when the template is built here).
   TemplateOptions template_image;
   CylinderMeshOptions template_mesh;
@@ -80,6 +80,12 @@ struct SegmentationOptions {
   TemporalRankOptions temporal_rank;
 
   static RegistrationOptions defaultFrameRegistration();
+  // The registration's defaults with each Gauss-Newton step solved to 10⁻² instead of
+  // 10⁻¹: the segmented pulsation amplitudes are measured to 1 %, and with the looser
+  // solves they moved by up to ±1.5 % (strapped region 4.4 → 5.6 %, a sparse slice's
+  // −10.5 → −16 %), noise of the inexact steps that these small registrations (56×56×32)
+  // can afford to avoid.
+  static RegistrationOptions segmentationRegistration();
 
   // Empty if usable, else what is wrong (one line).
   std::string validate() const;

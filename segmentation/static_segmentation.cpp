@@ -9,6 +9,7 @@
 #include "core/cgal_surface_mesh.hpp"
 #include "core/error.hpp"
 #include "distance/label_distance.hpp"
+#include "segmentation/segment_series.hpp"
 #include "segmentation/surface_check.hpp"
 
 namespace arteria::segmentation {
@@ -143,7 +144,7 @@ ImageF warpFractionClamped(const ImageF& fraction, const ControlGridTransform& t
 }  // namespace
 
 RegistrationOptions GrowOptions::defaultGrowRegistration() {
-  RegistrationOptions o;
+  RegistrationOptions o = SegmentationOptions::segmentationRegistration();
   // The region's own template starts at the right place: no 16-voxel motion to find, and a
   // 16-voxel grid exceeds a small vessel's cross-section. The final grid stays at 4 voxels:
   // at 2 voxels the field bends the template's edge into the bright bath behind a thin dark
