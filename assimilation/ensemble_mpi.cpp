@@ -16,6 +16,7 @@ namespace {
 enum Command : int { kPropagate = 1, kStop = 2, kResetTimes = 3 };
 constexpr int kHeaderSize = 6;  // command, t0, t1, n, r, m
 constexpr int kMessageTag = 7;
+constexpr int kStateTag = 8;
 
 // Counts of whole particles: a contiguous type of one column, so that counts stay small
 // integers however long a state is (10⁷ entries × 300 particles would overflow int).
@@ -152,17 +153,30 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
   ColumnType state_type(n);
   double* x = nullptr;
   double* z = nullptr;
+  // Rank 0 posts the workers' blocks and goes on with its own particles (the larger block
+  // when r does not divide evenly) while the workers receive: the transfer leaves rank 0's
+  // critical path (a shared-memory transport has the receiver copy; with rank 0 waiting,
+  // 40 MB cost it ~9 ms per round). The sends are completed after rank 0's particles.
+  std::vector<MPI_Request> sends;
   if (root) {
     x = states->data();  // rank 0's block is the first columns, used in place
     z = m > 0 ? observations->data() : nullptr;
-    MPI_Scatterv(x, counts.data(), firsts.data(), state_type.type, MPI_IN_PLACE, mine,
-                 state_type.type, 0, comm_);
+    for (int k = 1; k < size_; ++k) {
+      if (counts[k] == 0) continue;
+      sends.emplace_back();
+      MPI_Isend(x + static_cast<std::size_t>(firsts[k]) * n, counts[k], state_type.type, k,
+                kStateTag, comm_, &sends.back());
+    }
   } else {
     local_x_.resize(n, mine);  // no reallocation while the shape stays
     local_z_.resize(m, mine);
     x = local_x_.data();
     z = local_z_.data();
-    MPI_Scatterv(nullptr, nullptr, nullptr, state_type.type, x, mine, state_type.type, 0, comm_);
+    if (mine > 0) {
+      MPI_Request request;
+      MPI_Irecv(x, mine, state_type.type, 0, kStateTag, comm_, &request);
+      waitSleeping(request);
+    }
   }
   lap(kScatter);
 
@@ -181,6 +195,7 @@ void MpiEnsemble::round(double t0, double t1, int n, int r, int m, Eigen::Matrix
     status = 1;
     message = e.what();
   }
+  for (MPI_Request& request : sends) waitSleeping(request);  // long done: a worker is busy
   lap(kParticles);
 
   std::vector<int> statuses(size_);
