@@ -31,6 +31,7 @@ inline nlohmann::json registrationOptionsJson(const RegistrationOptions& o) {
           {"objective_tolerance", o.objective_tolerance},
           {"max_iterations", o.max_iterations},
           {"pyramid_smoothing", o.pyramid_smoothing},
+          {"pyramid_min_step", o.pyramid_min_step},
           {"final_smoothing_mm", o.final_smoothing_mm},
           {"pcg_max_iterations", o.pcg_max_iterations},
           {"pcg_relative_tolerance", o.pcg_relative_tolerance},

@@ -82,11 +82,13 @@ std::vector<Level> planLevels(const ImageGeometry& ref, const RegistrationOption
         L.grid.size[a] = 1;
         continue;
       }
-      // Grid g times coarser than the final one; images sampled every g/2 voxels, so a
-      // coarse cell still sees at least 4 samples per axis.
+      // Grid g times coarser than the final one; images sampled every g/2 voxels (at least
+      // every pyramid_min_step before the final level), so a coarse cell still sees at
+      // least 4 (2) samples per axis.
       const int g = 1 << std::min(halvings[a], max_halvings - l);
       const int h = g * final_vox[a];
-      L.factor[a] = std::max(1, g / 2);
+      L.factor[a] = g > 1 ? std::max(o.pyramid_min_step, g / 2) : 1;
+      while (L.factor[a] > 1 && h % L.factor[a] != 0) --L.factor[a];  // whole cells
       L.spacing[a] = h / L.factor[a];
       L.nodes[a] = (n - 1 + h - 1) / h + 1;
       L.working.size[a] = (n - 1) / L.factor[a] + 1;
@@ -729,6 +731,7 @@ std::string RegistrationOptions::validate() const {
   if (!(pcg_relative_tolerance > 0 && pcg_relative_tolerance < 1))
     return "pcg_relative_tolerance must be in (0, 1)";
   if (multigrid_sweeps < 1) return "multigrid_sweeps must be at least 1";
+  if (pyramid_min_step < 1 || pyramid_min_step > 2) return "pyramid_min_step must be 1 or 2";
   return {};
 }
 

@@ -77,6 +77,12 @@ struct RegistrationOptions {
   // `final_smoothing_mm` (0 = none).
   double pyramid_smoothing = 0.5;
   double final_smoothing_mm = 0.0;
+  // Levels before the final one sample the images at least every `pyramid_min_step` voxels
+  // (the g/2 rule above at the coarser levels): 2 puts the level just before the final one
+  // at half resolution, where its grid cells still see 2 samples per axis. At 128³ that
+  // level went 0.67 → 0.3 s (of 3.9) and the bench's endpoint error 0.205 → 0.213 mm
+  // (docs/registration.md); 1 = full resolution (the segmentation's choice).
+  int pyramid_min_step = 2;
   LinearSolver solver = LinearSolver::Auto;
   int direct_max_unknowns = 0;
   int pcg_max_iterations = 40;

@@ -161,6 +161,7 @@ std::string SegmentationOptions::validate() const {
 RegistrationOptions SegmentationOptions::segmentationRegistration() {
   RegistrationOptions o;
   o.pcg_relative_tolerance = 1e-2;
+  o.pyramid_min_step = 1;
   return o;
 }
 

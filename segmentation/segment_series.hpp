@@ -81,10 +81,11 @@ struct SegmentationOptions {
 
   static RegistrationOptions defaultFrameRegistration();
   // The registration's defaults with each Gauss-Newton step solved to 10⁻² instead of
-  // 10⁻¹: the segmented pulsation amplitudes are measured to 1 %, and with the looser
-  // solves they moved by up to ±1.5 % (strapped region 4.4 → 5.6 %, a sparse slice's
-  // −10.5 → −16 %), noise of the inexact steps that these small registrations (56×56×32)
-  // can afford to avoid.
+  // 10⁻¹ and the pyramid's last coarse level at full resolution (pyramid_min_step 1): the
+  // segmented pulsation amplitudes are measured to 1 %, and with the looser solves they
+  // moved by up to ±1.5 % (strapped region 4.4 → 5.6 %, a sparse slice's −10.5 → −16 %;
+  // with both changes one frame of a series went wrong, strapped amplitude 2.5× the
+  // truth), which these small registrations (56×56×32) can afford to avoid.
   static RegistrationOptions segmentationRegistration();
 
   // Empty if usable, else what is wrong (one line).
