@@ -30,8 +30,11 @@ for run in "stencil 200" "stencil 1000" "elements 10"; do
     "$(field "$line" filter_cpu_in_sweeps)" "$(awk "BEGIN{print 100*$(field "$line" overhead_cpu)}")"
 done
 
-# Engines: 50 stencil sweeps (~0.1 s per particle step) or 2 element sweeps (~0.1-0.15 s).
-for run in "stencil 50" "elements 2"; do
+# Engines: 50 stencil sweeps (~0.1 s per particle step), 2 element sweeps (~0.1-0.15 s),
+# and the 10 element sweeps of the overhead part (~0.5 s, still far cheaper than an FSI
+# step with 10^6 unknowns). Each round costs the engine a fixed time (transfers, rank 0's
+# algebra while the workers wait), so the speed-up grows with the model's step.
+for run in "stencil 50" "elements 2" "elements 10"; do
   read -r model sweeps <<<"$run"
   load
   echo "== $model model, $sweeps sweeps per model step, n = 10^6, 2 workers"
@@ -49,8 +52,10 @@ for run in "stencil 50" "elements 2"; do
     st=$(ratio "$ts" "$(field "$t" step_seconds)"); sm=$(ratio "$ts" "$(field "$m" step_seconds)")
     same_t=$([[ $(field "$s" theta0) == $(field "$t" theta0) ]] && echo same || echo DIFFERENT)
     same_m=$([[ $(field "$s" theta0) == $(field "$m" theta0) ]] && echo same || echo DIFFERENT)
-    printf '   p = %d (%d particles, ideal %sx): serial %.3f s/step; threads %sx (efficiency %s of ceiling, theta %s); mpi %sx (efficiency %s, theta %s)\n' \
-      $p $r "$ideal" "$ts" "$st" "$(ratio "$st" "$ct")" "$same_t" "$sm" "$(ratio "$sm" "$cp")" "$same_m"
+    # Bound: the ideal split (ceil(r/2) particles on the busier worker) at the ceiling's pace.
+    bt=$(awk "BEGIN{printf \"%.2f\", $ideal * $ct / 2}"); bm=$(awk "BEGIN{printf \"%.2f\", $ideal * $cp / 2}")
+    printf '   p = %d (%d particles, ideal %sx): serial %.3f s/step; threads %sx (bound %sx, efficiency %s, theta %s); mpi %sx (bound %sx, efficiency %s, theta %s)\n' \
+      $p $r "$ideal" "$ts" "$st" "$bt" "$(ratio "$st" "$bt")" "$same_t" "$sm" "$bm" "$(ratio "$sm" "$bm")" "$same_m"
   done
 done
 
