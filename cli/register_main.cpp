@@ -51,6 +51,7 @@ nlohmann::json levelJson(const LevelSummary& l) {
           {"intensity_scale", l.intensity_scale},
           {"iterations", l.iterations},
           {"solver_iterations", l.solver_iterations},
+          {"reused_systems", l.reused_systems},
           {"converged", l.converged},
           {"rms_residual", l.rms_residual},
           {"max_update_mm", l.max_update_mm},

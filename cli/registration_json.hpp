@@ -32,6 +32,7 @@ inline nlohmann::json registrationOptionsJson(const RegistrationOptions& o) {
           {"max_iterations", o.max_iterations},
           {"pyramid_smoothing", o.pyramid_smoothing},
           {"pyramid_min_step", o.pyramid_min_step},
+          {"reuse_system_voxels", o.reuse_system_voxels},
           {"final_smoothing_mm", o.final_smoothing_mm},
           {"pcg_max_iterations", o.pcg_max_iterations},
           {"pcg_relative_tolerance", o.pcg_relative_tolerance},

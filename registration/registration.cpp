@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <limits>
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -271,13 +272,25 @@ class LevelProblem {
   // no node), each slab sequential: the same sums at any thread count.
   void assembleSystem(const std::array<AxisTable, 3>& axes, const std::array<int, 3>& nodes,
                       registration_detail::BlockStorage& blocks, std::vector<double>* rhs) const {
+    assemble<true>(axes, nodes, &blocks, rhs);
+  }
+  // Tᵀr alone on this level's grid (for a step that keeps the previous TᵀT).
+  void assembleRhs(std::vector<double>& rhs) const {
+    assemble<false>(axis_, level_.nodes, nullptr, &rhs);
+  }
+
+  template <bool kMatrix>
+  void assemble(const std::array<AxisTable, 3>& axes, const std::array<int, 3>& nodes,
+                registration_detail::BlockStorage* blocks_out, std::vector<double>* rhs) const {
     const int B = unknowns_, BB = B * B, K = B * (B + 1) / 2;
+    registration_detail::BlockStorage empty;
+    registration_detail::BlockStorage& blocks = kMatrix ? *blocks_out : empty;
     const std::size_t count = std::size_t(nodes[0]) * nodes[1] * nodes[2];
     // Not zeroed here but plane by plane in the slabs below, each just before its first
     // sum: in parallel and while in cache. A sequential fill of the 246 MiB at 65³ nodes
     // (with the page faults of first touch) made the final level of a 128³ run 0.25 s
     // (6 %) longer.
-    blocks.resize(count * registration_detail::kStoredOffsets * BB);
+    if constexpr (kMatrix) blocks.resize(count * registration_detail::kStoredOffsets * BB);
     if (rhs) rhs->assign(count * B, 0.0);
     int pair_index[4][4];
     for (int p = 0, idx = 0; p < B; ++p)
@@ -301,6 +314,7 @@ class LevelProblem {
     const std::size_t plane_floats =
         (slab_axis == 2 ? sz : sy) * registration_detail::kStoredOffsets * BB;
     auto zeroPlanes = [&](int first, int last) {
+      if constexpr (!kMatrix) return;
       last = std::min(last, nodes[slab_axis] - 1);
       if (first <= last)
         std::fill(blocks.begin() + first * plane_floats,
@@ -317,14 +331,14 @@ class LevelProblem {
         double gxyz[2][2][2][4], gxy[2][2][4], gx[2][4];
         for (cell[inner_axis] = 0; cell[inner_axis] < cells[inner_axis]; ++cell[inner_axis])
           for (cell[0] = 0; cell[0] < cells[0]; ++cell[0]) {
-            std::fill(&sxyz[0][0][0][0], &sxyz[0][0][0][0] + 270, 0.0);
+            if constexpr (kMatrix) std::fill(&sxyz[0][0][0][0], &sxyz[0][0][0][0] + 270, 0.0);
             std::fill(&gxyz[0][0][0][0], &gxyz[0][0][0][0] + 32, 0.0);
             bool any = false;
             for (int k = begin[2][cell[2]]; k < begin[2][cell[2] + 1]; ++k) {
-              std::fill(&sxy[0][0][0], &sxy[0][0][0] + 90, 0.0);
+              if constexpr (kMatrix) std::fill(&sxy[0][0][0], &sxy[0][0][0] + 90, 0.0);
               std::fill(&gxy[0][0][0], &gxy[0][0][0] + 16, 0.0);
               for (int j = begin[1][cell[1]]; j < begin[1][cell[1] + 1]; ++j) {
-                std::fill(&sx[0][0], &sx[0][0] + 30, 0.0);
+                if constexpr (kMatrix) std::fill(&sx[0][0], &sx[0][0] + 30, 0.0);
                 std::fill(&gx[0][0], &gx[0][0] + 8, 0.0);
                 bool row_any = false;
                 for (int i = begin[0][cell[0]]; i < begin[0][cell[0] + 1]; ++i) {
@@ -334,11 +348,13 @@ class LevelProblem {
                   const float* a = &rows_[v * B];
                   const double t = axes[0].t[i], w[2] = {1 - t, t};
                   const double pw[3] = {w[0] * w[0], w[0] * w[1], w[1] * w[1]};
-                  double q[10];
-                  for (int p = 0, idx = 0; p < B; ++p)
-                    for (int r = p; r < B; ++r) q[idx++] = double(a[p]) * a[r];
-                  for (int x = 0; x < 3; ++x)
-                    for (int e = 0; e < K; ++e) sx[x][e] += pw[x] * q[e];
+                  if constexpr (kMatrix) {
+                    double q[10];
+                    for (int p = 0, idx = 0; p < B; ++p)
+                      for (int r = p; r < B; ++r) q[idx++] = double(a[p]) * a[r];
+                    for (int x = 0; x < 3; ++x)
+                      for (int e = 0; e < K; ++e) sx[x][e] += pw[x] * q[e];
+                  }
                   if (rhs) {
                     const double res = residual_[v];
                     for (int x = 0; x < 2; ++x)
@@ -349,19 +365,21 @@ class LevelProblem {
                 any = true;
                 const double t = axes[1].t[j], w[2] = {1 - t, t};
                 const double pw[3] = {w[0] * w[0], w[0] * w[1], w[1] * w[1]};
-                for (int y = 0; y < 3; ++y)
-                  for (int x = 0; x < 3; ++x)
-                    for (int e = 0; e < K; ++e) sxy[y][x][e] += pw[y] * sx[x][e];
+                if constexpr (kMatrix)
+                  for (int y = 0; y < 3; ++y)
+                    for (int x = 0; x < 3; ++x)
+                      for (int e = 0; e < K; ++e) sxy[y][x][e] += pw[y] * sx[x][e];
                 for (int y = 0; y < 2; ++y)
                   for (int x = 0; x < 2; ++x)
                     for (int p = 0; p < B; ++p) gxy[y][x][p] += w[y] * gx[x][p];
               }
               const double t = axes[2].t[k], w[2] = {1 - t, t};
               const double pw[3] = {w[0] * w[0], w[0] * w[1], w[1] * w[1]};
-              for (int z = 0; z < 3; ++z)
-                for (int y = 0; y < 3; ++y)
-                  for (int x = 0; x < 3; ++x)
-                    for (int e = 0; e < K; ++e) sxyz[z][y][x][e] += pw[z] * sxy[y][x][e];
+              if constexpr (kMatrix)
+                for (int z = 0; z < 3; ++z)
+                  for (int y = 0; y < 3; ++y)
+                    for (int x = 0; x < 3; ++x)
+                      for (int e = 0; e < K; ++e) sxyz[z][y][x][e] += pw[z] * sxy[y][x][e];
               for (int z = 0; z < 2; ++z)
                 for (int y = 0; y < 2; ++y)
                   for (int x = 0; x < 2; ++x)
@@ -376,6 +394,7 @@ class LevelProblem {
                   const std::size_t n1 = base + z1 * sz + y1 * sy + x1;
                   if (rhs)
                     for (int p = 0; p < B; ++p) (*rhs)[n1 * B + p] += gxyz[z1][y1][x1][p];
+                  if constexpr (!kMatrix) continue;
                   for (int z2 = 0; z2 < corners[2]; ++z2)
                     for (int y2 = 0; y2 < corners[1]; ++y2)
                       for (int x2 = 0; x2 < corners[0]; ++x2) {
@@ -555,12 +574,19 @@ class LevelSolver {
   }
   int multigridLevels() const { return multigrid_ ? hierarchy_.levels() : 0; }
 
-  // TᵀT (on every multigrid level) and Tᵀr at the current linearisation.
-  void assemble(std::vector<double>& rhs) {
+  // TᵀT (on every multigrid level) and Tᵀr at the current linearisation; with `matrix`
+  // false Tᵀr alone, the previous TᵀT and its multigrid set-up (or factor) kept.
+  void assemble(std::vector<double>& rhs, bool matrix = true) {
+    if (!matrix && assembled_) {
+      p_.assembleRhs(rhs);
+      return;
+    }
     p_.assembleSystem(p_.axes(), p_.nodes(), hierarchy_.op(0).blocks, &rhs);
     for (int m = 1; m < hierarchy_.levels(); ++m)
       p_.assembleSystem(p_.axesFor(hierarchy_.nodes(m), hierarchy_.spacingFactor(m)),
                         hierarchy_.nodes(m), hierarchy_.op(m).blocks, nullptr);
+    assembled_ = true;
+    finalised_ = false;
   }
   // Mean diagonal of TᵀT over the spatial unknowns (the scale of λ and ε).
   double meanDataDiagonal() const {
@@ -575,6 +601,7 @@ class LevelSolver {
     return sum / (op.nodeCount() * dims);
   }
   void setRegularisation(double lambda, double epsilon) {
+    finalised_ = false;
     std::array<double, 4> weight{};
     for (int c = 0; c < p_.unknowns(); ++c) weight[c] = p_.componentWeight(c);
     hierarchy_.setRegularisation(lambda, epsilon, weight);
@@ -583,7 +610,8 @@ class LevelSolver {
   // Returns PCG iterations used (0 for CHOLMOD).
   int solve(const std::vector<double>& rhs, std::vector<double>& delta) {
     if (direct_) return solveDirect(rhs, delta);
-    hierarchy_.finalise();
+    if (!finalised_) hierarchy_.finalise();
+    finalised_ = true;  // until the next assembly
     const auto& op = hierarchy_.op(0);
     if (multigrid_)
       return registration_detail::conjugateGradients(
@@ -598,6 +626,14 @@ class LevelSolver {
 
  private:
   int solveDirect(const std::vector<double>& rhs, std::vector<double>& delta) {
+    if (!finalised_) factorise();
+    finalised_ = true;  // until the next assembly
+    const Eigen::Map<const Eigen::VectorXd> b(rhs.data(), rhs.size());
+    const Eigen::VectorXd x = cholmod_.solve(b);
+    delta.assign(x.data(), x.data() + x.size());
+    return 0;
+  }
+  void factorise() {
     const auto& op = hierarchy_.op(0);
     const int B = op.unknowns;
     const std::size_t nn = op.nodeCount();
@@ -630,15 +666,12 @@ class LevelSolver {
     }
     cholmod_.factorize(a);
     if (cholmod_.info() != Eigen::Success) throw Error("registration: CHOLMOD factorisation failed");
-    const Eigen::Map<const Eigen::VectorXd> b(rhs.data(), rhs.size());
-    const Eigen::VectorXd x = cholmod_.solve(b);
-    delta.assign(x.data(), x.data() + x.size());
-    return 0;
   }
 
   const LevelProblem& p_;
   const RegistrationOptions& options_;
   bool direct_ = false, multigrid_ = false;
+  bool assembled_ = false, finalised_ = false;
   registration_detail::NodeMultigrid hierarchy_;
   bool analysed_ = false;
   Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> cholmod_;
@@ -732,6 +765,7 @@ std::string RegistrationOptions::validate() const {
     return "pcg_relative_tolerance must be in (0, 1)";
   if (multigrid_sweeps < 1) return "multigrid_sweeps must be at least 1";
   if (pyramid_min_step < 1 || pyramid_min_step > 2) return "pyramid_min_step must be 1 or 2";
+  if (!(reuse_system_voxels >= 0)) return "reuse_system_voxels must be >= 0";
   return {};
 }
 
@@ -838,6 +872,9 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
     ls.intensity_scale = options.intensity ? sigma : 0.0;
     std::vector<double> rhs, delta, reg;
     double lambda = 0, epsilon = 0, first_decrease = 0;
+    double min_voxel_mm = std::numeric_limits<double>::infinity();
+    for (int a = 0; a < dims; ++a)
+      if (level.working.size[a] > 1) min_voxel_mm = std::min(min_voxel_mm, level.working.spacing[a]);
     auto objective = [&](double r, const std::vector<double>& v) {
       reg.assign(v.size(), 0.0);
       problem.addRegulariser(lambda, v, reg);
@@ -848,7 +885,11 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
                      "registration level " + std::to_string(l + 1) + "/" +
                          std::to_string(levels.size()));
       ls.rms_residual.push_back(rms);
-      solver.assemble(rhs);
+      // After a step below reuse_system_voxels the system's image gradients have moved by a
+      // fraction of a voxel: keep TᵀT, recompute Tᵀr (the fixed point does not change).
+      const bool reuse = it > 0 && ls.max_update_mm.back() <= options.reuse_system_voxels * min_voxel_mm;
+      solver.assemble(rhs, !reuse);
+      ls.reused_systems += reuse;
       if (it == 0) {
         const double d = solver.meanDataDiagonal();
         const double dref = d > 0 ? d : 1.0;

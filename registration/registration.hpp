@@ -93,6 +93,11 @@ struct RegistrationOptions {
   // The segmentation keeps 10⁻², its amplitudes being measured to 1 % (segment_series.hpp).
   double pcg_relative_tolerance = 1e-1;
   PcgPreconditioner preconditioner = PcgPreconditioner::Multigrid;
+  // A Gauss-Newton step after one that moved no node by more than this many (working)
+  // voxels keeps the previous TᵀT and its multigrid set-up and recomputes only Tᵀr: a
+  // chord step, with the same fixed point, for the system's image gradients have moved by
+  // a fraction of a voxel (CHOLMOD keeps its factor). 0 = reassemble every step.
+  double reuse_system_voxels = 0.5;
   // Block Gauss-Seidel sweeps before and after each coarse correction of the V-cycle.
   int multigrid_sweeps = 1;
 
@@ -118,6 +123,7 @@ struct LevelSummary {
   double intensity_scale = 0;    // σ: intensity units per mm-equivalent unknown
   int iterations = 0;
   int solver_iterations = 0;     // PCG iterations summed over the level (0 for CHOLMOD)
+  int reused_systems = 0;        // steps that kept the previous TᵀT (reuse_system_voxels)
   bool converged = false;        // max update fell below the tolerance
   std::vector<double> rms_residual;   // before each iteration, intensity units
   std::vector<double> max_update_mm;  // largest node displacement update per iteration
