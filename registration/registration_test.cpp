@@ -228,6 +228,29 @@ TEST(Registration, RecoversSmoothFieldOnBlobs) {
   EXPECT_LT(res.summary.final_rms_residual, 0.2 * res.summary.initial_rms_residual);
 }
 
+// Chord steps (reuse_system_voxels) keep TᵀT but recompute Tᵀr exactly, so they must land
+// where full Gauss-Newton steps land; a wrong right-hand side alone would not.
+TEST(Registration, ChordStepsReachTheSameField) {
+  const ImageGeometry g = cubeGeometry(32, 1.5);
+  const Pair p = makePair(g, g, blobPhantom(Vec3::Zero(), 18), smoothField(Vec3::Zero(), 48, 3.0));
+  RegistrationOptions full, chord;
+  full.reuse_system_voxels = 0;
+  full.objective_tolerance = chord.objective_tolerance = 0;  // run each level to its end
+  full.tolerance_mm = chord.tolerance_mm = 1e-3;
+  const auto a = registerImages(p.reference, p.floating, full);
+  const auto b = registerImages(p.reference, p.floating, chord);
+  int reused = 0;
+  for (const auto& l : a.summary.levels) EXPECT_EQ(l.reused_systems, 0);
+  for (const auto& l : b.summary.levels) reused += l.reused_systems;
+  EXPECT_GT(reused, 0);
+  double worst = 0;
+  for (std::size_t n = 0; n < a.transform.displacement_mm.size(); ++n)
+    worst = std::max(worst, (a.transform.displacement_mm[n] - b.transform.displacement_mm[n]).norm());
+  std::printf("chord steps: %d reused, largest node difference %.4f mm\n", reused, worst);
+  EXPECT_LT(worst, 0.02);
+  EXPECT_LT(evaluate(p, b.transform).mean, 1.05 * evaluate(p, a.transform).mean + 0.005);
+}
+
 TEST(Registration, IntensityDimensionAbsorbsBiasOnTube) {
   const ImageGeometry g = cubeGeometry(40, 1.0);
   const Pair p = makePair(g, g, tubePhantom(Vec3::Zero(), 9.0),
