@@ -47,15 +47,6 @@ std::string ImageGeometry::validate() const {
 
 namespace {
 
-// Half-sample symmetric reflection into [0, n): -1 → 0, n → n-1.
-inline int mirrorIndex(int i, int n) {
-  if (n == 1) return 0;
-  const int period = 2 * n;
-  i %= period;
-  if (i < 0) i += period;
-  return i < n ? i : period - 1 - i;
-}
-
 // Whole-sample symmetric reflection (B-spline convention): -1 → 1, n → n-2.
 inline int mirrorIndexWhole(int i, int n) {
   if (n == 1) return 0;
@@ -249,56 +240,6 @@ ImageF resample(const ImageF& source, const ImageGeometry& target, Interpolation
         for (int c = 0; c < nc; ++c) dst[c] = static_cast<float>(sampler.valueAtIndex(index, c));
       }
   });
-  return out;
-}
-
-std::vector<double> gaussianKernel(double sigma) {
-  const int radius = static_cast<int>(std::ceil(4.0 * sigma));
-  std::vector<double> kernel(2 * radius + 1);
-  double total = 0;
-  for (int r = -radius; r <= radius; ++r)
-    total += kernel[r + radius] = std::exp(-0.5 * r * r / (sigma * sigma));
-  for (double& k : kernel) k /= total;
-  return kernel;
-}
-
-int mirrorIndexHalfSample(int i, int n) { return mirrorIndex(i, n); }
-
-ImageF gaussianSmooth(const ImageF& image, double sigma_mm) {
-  if (!(sigma_mm >= 0) || !std::isfinite(sigma_mm))
-    throw InvalidOption("sigma", "must be a non-negative number of mm");
-  ImageD work(image.geometry, image.components);
-  std::copy(image.data.begin(), image.data.end(), work.data.begin());
-  const auto& g = image.geometry;
-  const int nc = image.components;
-  const std::ptrdiff_t stride[3] = {nc, static_cast<std::ptrdiff_t>(nc) * g.size[0],
-                                    static_cast<std::ptrdiff_t>(nc) * g.size[0] * g.size[1]};
-  for (int axis = 0; axis < 3; ++axis) {
-    const int n = g.size[axis];
-    const double sigma = sigma_mm / g.spacing[axis];
-    if (n < 2 || sigma < 1e-3) continue;
-    const std::vector<double> kernel = gaussianKernel(sigma);
-    const int radius = static_cast<int>(kernel.size() / 2);
-    const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
-    const int lines = g.size[a1] * g.size[a2];
-    tbb::parallel_for(0, lines, [&](int line) {
-      const int i1 = line % g.size[a1], i2 = line / g.size[a1];
-      std::vector<double> buffer(n);
-      for (int c = 0; c < nc; ++c) {
-        double* start = work.data.data() + i1 * stride[a1] + i2 * stride[a2] + c;
-        for (int x = 0; x < n; ++x) buffer[x] = start[x * stride[axis]];
-        for (int x = 0; x < n; ++x) {
-          double sum = 0;
-          for (int r = -radius; r <= radius; ++r)
-            sum += kernel[r + radius] * buffer[mirrorIndex(x + r, n)];
-          start[x * stride[axis]] = sum;
-        }
-      }
-    });
-  }
-  ImageF out(image.geometry, nc);
-  std::transform(work.data.begin(), work.data.end(), out.data.begin(),
-                 [](double v) { return static_cast<float>(v); });
   return out;
 }
 

@@ -122,16 +122,17 @@ ImageF resample(const ImageF& source, const ImageGeometry& target,
                 Interpolation interpolation = Interpolation::Linear, float outside_value = 0.0f);
 
 // Gaussian smoothing with standard deviation `sigma_mm` (physical, isotropic), separable
-// along the grid axes with per-axis sigma in voxels, kernel truncated at 4 sigma,
-// mirrored boundaries. Components are smoothed independently.
+// along the grid axes with per-axis sigma in voxels (an axis below 10⁻³ voxel is left as
+// it is), kernel truncated at ⌈4 sigma⌉ taps, half-sample symmetric boundaries (−1 → 0,
+// n → n − 1). Components are smoothed independently. Sums in double, taps in ascending
+// order: the same result at any thread count (core/gaussian_smooth.cpp).
 ImageF gaussianSmooth(const ImageF& image, double sigma_mm);
 
-// gaussianSmooth's pieces, for code that must match it bit for bit (the registration's
-// pyramid samples it at subsampled voxels only): the normalised taps for `sigma_voxels`
-// (radius ⌈4σ⌉, tap r at index r + radius), and its edge rule, half-sample symmetric
-// reflection of index i into [0, n) (−1 → 0, n → n − 1).
-std::vector<double> gaussianKernel(double sigma_voxels);
-int mirrorIndexHalfSample(int i, int n);
+// gaussianSmooth(image, sigma_mm) at the voxels (i·s₀, j·s₁, k·s₂) only, bit for bit, and
+// faster than smoothing everything: each axis pass computes only the outputs kept (the
+// registration's pyramid). The result's grid: size (n − 1)/s + 1, spacing × s, same origin
+// and direction.
+ImageF gaussianSmoothSampled(const ImageF& image, double sigma_mm, const std::array<int, 3>& step);
 
 struct ImageStatistics {
   std::size_t count = 0;  // finite voxels counted (inside the mask if given)

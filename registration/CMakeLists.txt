@@ -4,7 +4,7 @@ find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
 find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
 find_library(SUITESPARSE_CONFIG_LIBRARY suitesparseconfig REQUIRED)
 
-add_library(arteria_registration control_grid.cpp node_multigrid.cpp pyramid.cpp registration.cpp)
+add_library(arteria_registration control_grid.cpp node_multigrid.cpp registration.cpp)
 target_include_directories(arteria_registration PRIVATE ${CHOLMOD_INCLUDE_DIR})
 target_link_libraries(arteria_registration
   PUBLIC arteria_core

@@ -13,7 +13,6 @@
 
 #include "core/error.hpp"
 #include "registration/node_multigrid.hpp"
-#include "registration/pyramid.hpp"
 
 namespace arteria {
 namespace {
@@ -479,9 +478,9 @@ class LevelProblem {
     const double sigma = level_.smoothing_mm;
     // The reference smoothed only at the working voxels; the floating image whole, as it
     // is sampled at the warped positions.
-    reference_ = registration_detail::smoothedSamples(reference, sigma, level_.factor).data;
+    reference_ = gaussianSmoothSampled(reference, sigma, level_.factor).data;
     if (sigma > 0) {
-      floating_smoothed_ = registration_detail::smoothedSamples(floating, sigma, {1, 1, 1});
+      floating_smoothed_ = gaussianSmooth(floating, sigma);
       floating_ = &floating_smoothed_;
     } else {
       floating_ = &floating;

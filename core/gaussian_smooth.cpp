@@ -1,5 +1,6 @@
-#include "registration/pyramid.hpp"
-
+// gaussianSmooth and its sampled form: one implementation of the separable Gaussian, so
+// the registration's pyramid (which keeps every f-th voxel) and every other caller get the
+// same bits from the same code.
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -8,14 +9,35 @@
 #include <vector>
 
 #include "core/error.hpp"
+#include "core/image.hpp"
 
-namespace arteria::registration_detail {
+namespace arteria {
 namespace {
+
+// Normalised taps for `sigma` voxels: radius ⌈4σ⌉, tap r at index r + radius.
+std::vector<double> gaussianKernel(double sigma) {
+  const int radius = static_cast<int>(std::ceil(4.0 * sigma));
+  std::vector<double> kernel(2 * radius + 1);
+  double total = 0;
+  for (int r = -radius; r <= radius; ++r)
+    total += kernel[r + radius] = std::exp(-0.5 * r * r / (sigma * sigma));
+  for (double& k : kernel) k /= total;
+  return kernel;
+}
+
+// Half-sample symmetric reflection into [0, n): −1 → 0, n → n − 1.
+int mirrorIndex(int i, int n) {
+  if (n == 1) return 0;
+  const int period = 2 * n;
+  i %= period;
+  if (i < 0) i += period;
+  return i < n ? i : period - 1 - i;
+}
 
 // One separable pass over an array laid out [outer][n][inner] (the pass axis has n
 // samples, `inner` is the product of the faster axes' extents): out[o][x][c] =
-// Σ_r kernel[r] · in[o][source[x·step + r]][c] for x < m, r ascending from a zero sum, as
-// gaussianSmooth sums. `source` maps a padded position to the mirrored sample.
+// Σ_r kernel[r] · in[o][source[x·step + r]][c] for x < m, r ascending from a zero sum.
+// `source` maps a padded position to the mirrored sample.
 void pass(const std::vector<double>& in, std::vector<double>& out, std::size_t outer, int n,
           std::size_t inner, int m, int step, const std::vector<double>& kernel,
           const std::vector<int>& source) {
@@ -54,27 +76,23 @@ void pass(const std::vector<double>& in, std::vector<double>& out, std::size_t o
   });
 }
 
-}  // namespace
-
-ImageF smoothedSamples(const ImageF& image, double sigma_mm, const std::array<int, 3>& factor) {
-  if (!(sigma_mm >= 0) || !std::isfinite(sigma_mm))
-    throw InvalidOption("sigma", "must be a non-negative number of mm");
-  if (image.components != 1) throw InvalidInput("image", "must be a scalar image");
-  const ImageGeometry& g = image.geometry;
+// One component (`values`, x fastest) smoothed and sampled along every axis in turn;
+// returns the sampled extent.
+std::array<int, 3> smoothComponent(std::vector<double>& values, const ImageGeometry& g,
+                                   double sigma_mm, const std::array<int, 3>& step_of) {
   std::array<int, 3> extent = g.size;  // of `values`: the passed axes already subsampled
-  std::vector<double> values(image.data.begin(), image.data.end()), next;
+  std::vector<double> next;
   for (int axis = 0; axis < 3; ++axis) {
-    const int n = g.size[axis], step = std::max(factor[axis], 1), m = (n - 1) / step + 1;
+    const int n = g.size[axis], step = std::max(step_of[axis], 1), m = (n - 1) / step + 1;
     std::size_t inner = 1, outer = 1;
     for (int a = 0; a < axis; ++a) inner *= extent[a];
     for (int a = axis + 1; a < 3; ++a) outer *= extent[a];
     const double sigma = sigma_mm / g.spacing[axis];
-    if (n >= 2 && sigma >= 1e-3) {  // gaussianSmooth's kernel and edges
+    if (n >= 2 && sigma >= 1e-3) {
       const std::vector<double> kernel = gaussianKernel(sigma);
       const int radius = static_cast<int>(kernel.size() / 2);
       std::vector<int> source(n + 2 * radius);
-      for (int p = 0; p < static_cast<int>(source.size()); ++p)
-        source[p] = mirrorIndexHalfSample(p - radius, n);
+      for (int p = 0; p < static_cast<int>(source.size()); ++p) source[p] = mirrorIndex(p - radius, n);
       pass(values, next, outer, n, inner, m, step, kernel, source);
       values.swap(next);
     } else if (step > 1) {  // only subsampled (a copy: a sum would turn −0 into +0)
@@ -87,15 +105,34 @@ ImageF smoothedSamples(const ImageF& image, double sigma_mm, const std::array<in
     }
     extent[axis] = m;
   }
+  return extent;
+}
+
+}  // namespace
+
+ImageF gaussianSmoothSampled(const ImageF& image, double sigma_mm, const std::array<int, 3>& step) {
+  if (!(sigma_mm >= 0) || !std::isfinite(sigma_mm))
+    throw InvalidOption("sigma", "must be a non-negative number of mm");
+  const ImageGeometry& g = image.geometry;
+  const int nc = image.components;
   ImageGeometry sampled = g;
   for (int a = 0; a < 3; ++a) {
-    sampled.size[a] = extent[a];
-    sampled.spacing[a] = g.spacing[a] * std::max(factor[a], 1);
+    sampled.size[a] = (g.size[a] - 1) / std::max(step[a], 1) + 1;
+    sampled.spacing[a] = g.spacing[a] * std::max(step[a], 1);
   }
-  ImageF out(sampled);
-  std::transform(values.begin(), values.end(), out.data.begin(),
-                 [](double v) { return static_cast<float>(v); });
+  ImageF out(sampled, nc);
+  std::vector<double> values;
+  for (int c = 0; c < nc; ++c) {
+    values.resize(image.voxelCount());
+    for (std::size_t v = 0; v < values.size(); ++v) values[v] = image.data[v * nc + c];
+    smoothComponent(values, g, sigma_mm, step);
+    for (std::size_t v = 0; v < values.size(); ++v) out.data[v * nc + c] = static_cast<float>(values[v]);
+  }
   return out;
 }
 
-}  // namespace arteria::registration_detail
+ImageF gaussianSmooth(const ImageF& image, double sigma_mm) {
+  return gaussianSmoothSampled(image, sigma_mm, {1, 1, 1});
+}
+
+}  // namespace arteria
