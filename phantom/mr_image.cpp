@@ -11,6 +11,7 @@
 
 #include <fmt/format.h>
 
+#include "core/box_edge.hpp"
 #include "core/error.hpp"
 
 namespace arteria::phantom {
@@ -91,36 +92,38 @@ struct FrameTable {
   }
 };
 
-// Signal at distance r from the axis, seen through a sub-sample cell whose extent along
-// the radial direction is `width` (mm; 0 = a point). Each radial interface (lumen | wall |
-// layer | bath | air) is a step, and a cell straddling it takes the share of its extent on
-// either side (a box filter across the step; exact for a cell edge along the step). Why:
-// point sub-samples make a voxel's value a staircase of the interface radius — with 4×4 of
-// them at 1.5 mm an interface along a grid axis moves the image only every 0.375 mm, which
-// is more than the wall's whole pulsation in a stiff region. The filtered cells make the
-// image a continuous function of the radius.
+// Signal at distance r from the axis, seen through a sub-sample cell whose box response to
+// a radial interface is `cell` (null: a point). Each radial interface (lumen | wall | layer |
+// bath | air) is a step, and a cell straddling it takes the share of its box beyond the
+// step (exact for a planar step; the interfaces' curvature over a sub-millimetre cell is
+// negligible). Why: point sub-samples make a voxel's value a staircase of the interface
+// radius — with 4×4 of them at 1.5 mm an interface along a grid axis moves the image only
+// every 0.375 mm, more than the wall's whole pulsation in a stiff region; and a linear ramp
+// across the cell's extent (the box response along a grid axis only) was off by up to 1/8
+// of the contrast at diagonal interfaces, enough at the seed protocol's 3×3 cells of
+// 1.8 × 2.5 mm pixels to bias the segmented radius by 0.05–0.1 mm.
 double signalAt(const TubeModel& m, const MrImageOptions& o, double s, double r, double inner,
-                double lumen, double width = 0) {
+                double lumen, const BoxEdge* cell = nullptr) {
   const double wall_out = inner + m.wall_mm();
   const double layer_out = wall_out + outerLayer_mm(m, s);
-  if (width <= 0) {
+  if (!cell) {
     if (r < inner) return lumen;
     if (r < wall_out) return o.wall;
     if (r < layer_out) return o.layer;
     return r < o.bath_radius_mm ? o.bath : o.air;
   }
-  const auto beyond = [&](double edge) { return std::clamp((r - edge) / width + 0.5, 0.0, 1.0); };
+  const auto beyond = [&](double edge) { return (*cell)(r - edge); };
   return lumen + (o.wall - lumen) * beyond(inner) + (o.layer - o.wall) * beyond(wall_out) +
          (o.bath - o.layer) * beyond(layer_out) + (o.air - o.bath) * beyond(o.bath_radius_mm);
 }
 
-// Extent (mm) along the radial direction `radial` (any length r > 0) of a cell with edge
-// vectors `cell`: the width over which the cell crosses a radial interface.
-double radialExtent(const std::array<Vec3, 3>& cell, const Vec3& radial, double r) {
-  if (!(r > 0)) return 0.0;
-  double w = 0;
-  for (const Vec3& e : cell) w += std::abs(e.dot(radial)) / r;
-  return w;
+// Box response of a cell with edge vectors `cell` to an interface normal to the radial
+// direction `radial` (any length r > 0).
+BoxEdge radialResponse(const std::array<Vec3, 3>& cell, const Vec3& radial, double r) {
+  std::array<double, 3> w{};
+  if (r > 0)
+    for (int a = 0; a < 3; ++a) w[a] = std::abs(cell[a].dot(radial)) / r;
+  return BoxEdge(w);
 }
 
 }  // namespace
@@ -214,8 +217,9 @@ double tissueSignal(const TubeModel& m, const MrImageOptions& o, const Vec3& p, 
                     const std::array<Vec3, 3>& cell) {
   const TubeCoordinates c = m.tubeCoordinates(p);
   const double lumen = o.lumen * (1.0 + o.flow_contrast * m.flowPhase(c.s_mm, t));
-  return signalAt(m, o, c.s_mm, c.r_mm, m.innerRadius_mm(c.s_mm, t), lumen,
-                  radialExtent(cell, p - m.centreline(c.s_mm), c.r_mm));
+  const bool point = cell[0].isZero() && cell[1].isZero() && cell[2].isZero();
+  const BoxEdge response = radialResponse(cell, p - m.centreline(c.s_mm), c.r_mm);
+  return signalAt(m, o, c.s_mm, c.r_mm, m.innerRadius_mm(c.s_mm, t), lumen, point ? nullptr : &response);
 }
 
 ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_t seed,
@@ -283,8 +287,8 @@ ImageSeries renderCine(const TubeModel& m, const MrImageOptions& o, std::uint64_
               const TubeCoordinates cs = m.tubeCoordinates(p);
               double r_in, l_in;
               table.at(cs.s_mm, r_in, l_in);
-              sum += signalAt(m, o, cs.s_mm, cs.r_mm, r_in, l_in,
-                              radialExtent(cell, p - m.centreline(cs.s_mm), cs.r_mm));
+              const BoxEdge response = radialResponse(cell, p - m.centreline(cs.s_mm), cs.r_mm);
+              sum += signalAt(m, o, cs.s_mm, cs.r_mm, r_in, l_in, &response);
             }
             value = sum / static_cast<double>(offsets.size());
           }

@@ -166,6 +166,37 @@ TEST(MrImage, PartialVolumeIsTheTissueShareOfTheVoxel) {
   EXPECT_LT(sum_filtered, 0.25 * sum_points);
 }
 
+TEST(MrImage, PartialVolumeAtTheSeedProtocolsCoarseCells) {
+  // The seed protocol's pixels (1.8 x 2.5 mm) with 3 x 3 cells of 0.6 x 0.83 mm: each cell
+  // must take the share of its box beyond each interface, not a linear ramp across its
+  // extent (a cell's ramp is off by up to 1/8 of the contrast at a diagonal interface).
+  // Oracle: 96 x 96 points per voxel. Measured worst 0.0016; the linear ramp gave 0.0084.
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o = oneFrame();
+  o.size = {20, 14, 1};
+  o.spacing_mm = Vec3(1.8, 2.5, 20.0);
+  o.slice_thickness_mm = 8.0;
+  o.bias_amplitude = 0;
+  o.snr = 0;
+  o.in_plane_supersampling = 3;
+  const ImageSeries cine = renderCine(m, o, 1);
+  const ImageF& f = cine.frames[0];
+  const int nt = static_cast<int>(std::ceil(8.0 / o.through_plane_step_mm));
+  double worst = 0, sum = 0;
+  int edge_voxels = 0;
+  for (int j = 0; j < o.size[1]; ++j)
+    for (int i = 0; i < o.size[0]; ++i) {
+      const double exact = voxelAverage(m, o, f.geometry, i, j, 0, 96, nt, 8.0, false);
+      if (std::abs(exact - voxelAverage(m, o, f.geometry, i, j, 0, 2, nt, 8.0, false)) < 1e-9) continue;
+      ++edge_voxels;
+      const double d = std::abs(f.at(i, j, 0) - exact);
+      worst = std::max(worst, d), sum += d;
+    }
+  ASSERT_GT(edge_voxels, 30);
+  // Measured 0.0016 (mean 0.0006); the linear ramp: 0.0084 (mean 0.0048).
+  EXPECT_LT(worst, 0.003) << "mean " << sum / edge_voxels;
+}
+
 TEST(MrImage, NoiseIsRicianWithTheRequestedSnr) {
   const TubeModel m{TubeModelOptions{}};
   MrImageOptions o = oneFrame();

@@ -7,49 +7,13 @@
 #include <cmath>
 #include <unordered_map>
 
+#include "core/box_edge.hpp"
 #include "core/error.hpp"
 #include "distance/mesh_distance.hpp"
 
 namespace arteria::segmentation {
 
 namespace {
-
-// Edge response of a voxel: the fraction of its box lying beyond a plane at signed distance
-// t (mm) past the box centre along the normal, i.e. the CDF of u = Σ_a U_a·w_a with U_a
-// uniform on [−½, ½] and w_a = |n·e_a|·spacing_a the box's extent along the normal.
-// Inclusion-exclusion over the box corners; widths under 5% of the total are dropped
-// (a normal along a grid axis), which keeps the formula well conditioned.
-class BoxEdge {
- public:
-  explicit BoxEdge(std::array<double, 3> w) {
-    const double total = w[0] + w[1] + w[2];
-    for (double x : w)
-      if (x > 0.05 * total) w_.push_back(x);
-    if (w_.empty()) w_.push_back(std::max(total, 1e-3));
-    half_ = 0;
-    norm_ = 1;
-    for (double x : w_) half_ += 0.5 * x, norm_ *= x;
-    for (std::size_t k = 1; k <= w_.size(); ++k) norm_ *= static_cast<double>(k);  // k! ∏w
-  }
-  double operator()(double t) const {
-    if (t <= -half_) return 0.0;
-    if (t >= half_) return 1.0;
-    const std::size_t n = w_.size();
-    double sum = 0;
-    for (unsigned corner = 0; corner < (1u << n); ++corner) {
-      double x = t + half_;
-      int sign = 1;
-      for (std::size_t a = 0; a < n; ++a)
-        if (corner & (1u << a)) x -= w_[a], sign = -sign;
-      if (x > 0) sum += sign * (n == 1 ? x : n == 2 ? x * x : x * x * x);
-    }
-    return std::clamp(sum / norm_, 0.0, 1.0);
-  }
-
- private:
-  std::vector<double> w_;
-  double half_ = 0, norm_ = 1;
-};
 
 // Cells of side `cell` (mm) holding indices of points: neighbours within `cell` of a point
 // are in the 27 cells around it. Built sequentially, so iteration order is fixed.
