@@ -89,15 +89,17 @@ void keepRadialMotion(const Cylinder& c, const std::vector<Vec3>& from, std::vec
   }
 }
 
-// The refined positions of `points` (on `mesh`'s triangles) against `image`, or the points
-// as they are when refinement is off.
-std::vector<Vec3> refined(const ImageF& image, const TriangleMesh& mesh, std::vector<Vec3> points,
-                          const SurfaceRefineOptions& options, SurfaceRefineSummary& summary) {
-  if (!options.enabled || options.iterations == 0) return points;
+// The refined positions of `points` (on `mesh`'s triangles, carried there from `from`)
+// against `image`, the carrying motion smoothed first; the points as they are when
+// refinement is off.
+std::vector<Vec3> refined(const ImageF& image, const TriangleMesh& mesh, const std::vector<Vec3>& from,
+                          const std::vector<Vec3>& points, const SegmentationOptions& options,
+                          SurfaceRefineSummary& summary) {
+  if (!options.refine.enabled || options.refine.iterations == 0) return points;
   TriangleMesh m;
-  m.points = std::move(points);
+  m.points = smoothMotionOverSurface(from, points, options.motion_smoothing_mm);
   m.cells = mesh.cells;
-  return refineSurface(image, m, options, &summary);
+  return refineSurface(image, m, options.refine, &summary);
 }
 
 // Steps 2 and 3 once the reference and the template exist.
@@ -118,8 +120,8 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
   result.summary.template_time_s = secondsSince(start);
   start = Clock::now();
   result.reference_mesh.points = refined(result.reference, result.reference_mesh,
-                                         result.reference_mesh.points, options.refine,
-                                         result.summary.reference_refinement);
+                                         result.template_mesh.points, result.reference_mesh.points,
+                                         options, result.summary.reference_refinement);
   const double refine_s = secondsSince(start);
   double frames_refine_s = 0;
 
@@ -135,8 +137,9 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
     if (cylinder && options.frames_radial_only)
       keepRadialMotion(*cylinder, result.reference_mesh.points, moved);
     const auto t = Clock::now();
-    result.surfaces.points.push_back(refined(series.frames[f], result.reference_mesh, std::move(moved),
-                                             options.refine, result.summary.frame_refinements[f]));
+    result.surfaces.points.push_back(refined(series.frames[f], result.reference_mesh,
+                                             result.reference_mesh.points, moved, options,
+                                             result.summary.frame_refinements[f]));
     frames_refine_s += secondsSince(t);
     result.summary.frame_registrations.push_back(to_frames.summaries[f]);
   }
@@ -153,6 +156,7 @@ std::string SegmentationOptions::validate() const {
   if (auto p = template_image.validate(); !p.empty()) return "template: " + p;
   if (auto p = template_mesh.validate(); !p.empty()) return "template mesh: " + p;
   if (!(mask_margin_mm > 0)) return "mask_margin_mm must be positive";
+  if (!(motion_smoothing_mm >= 0)) return "motion smoothing must be non-negative";
   if (auto p = refine.validate(); !p.empty()) return p;
   if (auto p = temporal_rank.validate(); !p.empty()) return p;
   return {};

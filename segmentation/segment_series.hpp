@@ -72,6 +72,14 @@ struct SegmentationOptions {
   // The registrations keep the nodes' correspondence and bring them within the refinement's
   // reach; the refinement places the edge. Its wall thickness is the template's.
   SurfaceRefineOptions refine;
+  // Before each refinement, the motion that carried the mesh there (template → reference,
+  // reference → frame) is smoothed over the surface (Gaussian sigma, mm; 0 = as
+  // registered): the trilinear field's kinks ripple the mesh on the scale of its grid, and
+  // the refinement keeps ripples shorter than its patch. On the noise-free volume phantom
+  // the ring-to-ring scatter of the radius in the bare regions fell from 0.025 to 0.006 mm
+  // (docs/segmentation.md). Only with the refinement on: the refinement restores the detail
+  // the smoothing takes.
+  double motion_smoothing_mm = 2.0;
 
   // Last, on the finished series: the node trajectories projected onto their leading
   // temporal modes (temporal_rank.hpp), which removes most of the frame-to-frame

@@ -232,6 +232,21 @@ std::string SurfaceRefineOptions::validate() const {
   return {};
 }
 
+std::vector<Vec3> smoothMotionOverSurface(const std::vector<Vec3>& from, const std::vector<Vec3>& to,
+                                          double sigma_mm) {
+  if (from.size() != to.size()) throw InvalidInput("motion smoothing", "point counts differ");
+  if (!(sigma_mm > 0)) return to;
+  const std::vector<double> weight(from.size(), 1.0);
+  std::vector<Vec3> out = from;
+  for (int a = 0; a < 3; ++a) {
+    std::vector<double> motion(from.size());
+    for (std::size_t v = 0; v < from.size(); ++v) motion[v] = to[v][a] - from[v][a];
+    const std::vector<double> smooth = smoothOverSurface(from, motion, weight, sigma_mm);
+    for (std::size_t v = 0; v < from.size(); ++v) out[v][a] += smooth[v];
+  }
+  return out;
+}
+
 std::vector<Vec3> vertexNormals(const TriangleMesh& mesh) {
   std::vector<Vec3> n(mesh.points.size(), Vec3::Zero());
   for (const auto& t : mesh.cells) {

@@ -71,6 +71,15 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
                                 const SurfaceRefineOptions& options = {},
                                 SurfaceRefineSummary* summary = nullptr);
 
+// `to` with each point's motion from `from` replaced by the Gaussian-weighted mean (sigma
+// `sigma_mm`, cut at 3 sigma, distances between the `from` points) of the motions near it;
+// sigma 0: `to` as it is. Why: a mesh carried by a trilinear control-grid field takes the
+// field's kinks at every grid cell, ripples shorter than the refinement's patch, which the
+// refinement cannot see (it measures each edge relative to the surface around the vertex)
+// and so keeps (docs/segmentation.md).
+std::vector<Vec3> smoothMotionOverSurface(const std::vector<Vec3>& from, const std::vector<Vec3>& to,
+                                          double sigma_mm);
+
 // Area-weighted vertex normals (unit; zero for an isolated vertex).
 std::vector<Vec3> vertexNormals(const TriangleMesh& mesh);
 

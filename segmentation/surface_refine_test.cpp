@@ -69,6 +69,35 @@ TEST(RefineSurface, NoiseAndAThickDarkBandOutsideTheWall) {
   EXPECT_LT(meanRadialError(out, R), 0.1);  // measured 0.081 mm
 }
 
+TEST(RefineSurface, SmoothedCarryingMotionRemovesRipplesShorterThanThePatch) {
+  // A mesh carried by a trilinear field is rippled on the scale of the control grid; the
+  // refinement measures each edge relative to the surface around its vertex and keeps such
+  // ripples. Smoothing the carrying motion first (the segmentation does) removes them.
+  const double R = 8.3;
+  const ImageF image = tubeImage(R, 1.0, 0.0, 1);
+  const TriangleMesh from = makeCylinderMesh({Vec3(0, 0, -12), Vec3(0, 0, 12), R + 0.4});
+  TriangleMesh carried = from;
+  for (Vec3& p : carried.points) {
+    const double theta = std::atan2(p.y(), p.x());
+    const double r = R + 0.2 + 0.1 * std::cos(2 * M_PI * p.z() / 3.0);
+    p.x() = r * std::cos(theta), p.y() = r * std::sin(theta);
+  }
+  const double as_carried = meanRadialError(refineSurface(image, carried), R);
+  TriangleMesh smoothed = carried;
+  smoothed.points = smoothMotionOverSurface(from.points, carried.points, 2.0);
+  const double with_smoothing = meanRadialError(refineSurface(image, smoothed), R);
+  // Measured: 0.106 mm as carried (the 0.1 mm ripple stays), 0.005 mm smoothed first.
+  EXPECT_GT(as_carried, 0.05) << "the ripple stays without the smoothing";
+  EXPECT_LT(with_smoothing, 0.015);
+  EXPECT_LT(with_smoothing, 0.4 * as_carried);
+  // A uniform motion passes unchanged; sigma 0 is the identity.
+  std::vector<Vec3> shifted = from.points;
+  for (Vec3& p : shifted) p += Vec3(0.3, -0.2, 0.1);
+  const std::vector<Vec3> same = smoothMotionOverSurface(from.points, shifted, 2.0);
+  for (std::size_t v = 0; v < same.size(); ++v) EXPECT_LT((same[v] - shifted[v]).norm(), 1e-12);
+  EXPECT_EQ(smoothMotionOverSurface(from.points, carried.points, 0.0), carried.points);
+}
+
 TEST(RefineSurface, OptionsAreChecked) {
   SurfaceRefineOptions o;
   EXPECT_TRUE(o.validate().empty());
