@@ -175,6 +175,42 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
   return out;
 }
 
+// The vertex's residual as a function of the wall level W, at each W of `grid`: for each
+// trial offset and band width the residual with L and B fitted is a quadratic in W, and the
+// curve is their lower envelope (bright-lumen fits only). Pooled over a neighbourhood it
+// gives the W the neighbourhood's data support jointly (a profile likelihood), where the
+// median of each vertex's own fitted W inherits the noise bias of a poorly determined
+// parameter (docs/segmentation.md).
+std::vector<double> wallCurve(const Profile& p, const std::vector<double>& grid) {
+  std::vector<double> curve(grid.size(), INFINITY);
+  if (p.n == 0) return curve;
+  std::size_t pair = 0;
+  for (int k = -p.n; k <= p.n; ++k) {
+    const std::size_t ka = static_cast<std::size_t>(k - p.m_lo);
+    for (int w = p.w_lo; w <= p.w_hi; w += p.w_step, ++pair) {
+      const std::size_t kc = ka + static_cast<std::size_t>(w);
+      const double sac = p.sac[pair];
+      // The normal equations of fitVertex, split into (L, B) and W.
+      Eigen::Matrix2d M;
+      M << p.count - 2 * p.sa[ka] + p.saa[ka] + 1e-6, p.sa[kc] - sac, p.sa[kc] - sac, p.saa[kc] + 1e-6;
+      const Eigen::Vector2d a(p.sa[ka] - p.sa[kc] - p.saa[ka] + sac, sac - p.saa[kc]);
+      const double aww = p.saa[ka] - 2 * sac + p.saa[kc] + 1e-6;
+      const Eigen::Vector2d b(p.sy - p.sya[ka], p.sya[kc]);
+      const double bw = p.sya[ka] - p.sya[kc];
+      const auto ldlt = M.ldlt();
+      const Eigen::Vector2d mb = ldlt.solve(b), ma = ldlt.solve(a);
+      // r(W) = c0 + c1·W + c2·W², and the lumen level L(W) = mb[0] − W·ma[0].
+      const double c0 = p.yy - b.dot(mb), c1 = -2 * bw + 2 * a.dot(mb), c2 = aww - a.dot(ma);
+      for (std::size_t j = 0; j < grid.size(); ++j) {
+        const double W = grid[j];
+        if (!(mb[0] - W * ma[0] > W)) continue;
+        curve[j] = std::min(curve[j], std::max(0.0, c0 + W * (c1 + W * c2)));
+      }
+    }
+  }
+  return curve;
+}
+
 // Gaussian-weighted mean (sigma `radius_mm`, cut at 3 sigma) of `value` over the points
 // with weight[i] > 0 near each point; NaN where none is near. radius 0: the values as they
 // are (NaN where unweighted).
@@ -202,20 +238,34 @@ std::vector<double> smoothOverSurface(const std::vector<Vec3>& points, const std
   return out;
 }
 
-// Median of `value` over the points with ok[i] near each point (within `radius_mm`); NaN
-// where none is. Robust against the vertices whose own estimate is ill-determined.
-std::vector<double> medianOverSurface(const std::vector<Vec3>& points, const std::vector<double>& value,
-                                      const std::vector<double>& ok, double radius_mm) {
+// For each point, the W of `grid` minimising the summed curves of the points with ok[i]
+// within `radius_mm` (refined by a parabola through its neighbours); NaN where none is.
+std::vector<double> pooledWallLevel(const std::vector<Vec3>& points, const std::vector<std::vector<double>>& curves,
+                                    const std::vector<double>& ok, const std::vector<double>& grid,
+                                    double radius_mm) {
   const PointHash hash(points, radius_mm);
   std::vector<double> out(points.size(), NAN);
   tbb::parallel_for(std::size_t{0}, points.size(), [&](std::size_t v) {
-    std::vector<double> near;
+    std::vector<double> sum(grid.size(), 0.0);
+    int near = 0;
     hash.forNear(points[v], [&](int u) {
-      if (ok[u] > 0 && (points[u] - points[v]).norm() <= radius_mm) near.push_back(value[u]);
+      if (!(ok[u] > 0) || (points[u] - points[v]).norm() > radius_mm) return;
+      // Outside a vertex's bright-lumen range its curve is unbounded: take its worst finite
+      // value there, so that it neither vetoes nor favours those levels.
+      double worst = 0;
+      for (double c : curves[u])
+        if (std::isfinite(c)) worst = std::max(worst, c);
+      for (std::size_t j = 0; j < grid.size(); ++j) sum[j] += std::isfinite(curves[u][j]) ? curves[u][j] : worst;
+      ++near;
     });
-    if (near.empty()) return;
-    std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
-    out[v] = near[near.size() / 2];
+    if (near == 0) return;
+    const std::size_t j = static_cast<std::size_t>(std::min_element(sum.begin(), sum.end()) - sum.begin());
+    double level = grid[j];
+    if (j > 0 && j + 1 < grid.size()) {
+      const double l = sum[j - 1], c = sum[j], r = sum[j + 1];
+      if (l - 2 * c + r > 0) level += 0.5 * (grid[1] - grid[0]) * (l - r) / (l - 2 * c + r);
+    }
+    out[v] = level;
   });
   return out;
 }
@@ -226,6 +276,7 @@ std::string SurfaceRefineOptions::validate() const {
   if (!(wall_mm > 0)) return "refinement wall thickness must be positive";
   if (!(inner_mm > 0) || !(outer_mm > 0)) return "refinement window must be positive on both sides";
   if (!(patch_mm > 0)) return "refinement patch radius must be positive";
+  if (!(wall_level_radius_mm > 0)) return "refinement wall level radius must be positive";
   if (!(max_offset_mm > 0)) return "refinement search range must be positive";
   if (!(smoothing_mm >= 0) || !(fill_mm >= 0)) return "refinement smoothing must be non-negative";
   if (iterations < 0) return "refinement iterations must be non-negative";
@@ -322,10 +373,6 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     });
     // The first pass searches the whole range; later ones correct what is left (a third).
     const double range = pass == 0 ? o.max_offset_mm : std::max(0.5, o.max_offset_mm / 3);
-    // The wall's level, from the neighbourhood (median: the vertices that cannot tell it
-    // from the band's width do not pull it), is fixed for the final fit of each vertex.
-    // (Measuring it on the first pass only and keeping it was 20% faster but put the
-    // strapped region's amplitude 1.4 points further off.)
     std::vector<Profile> profile(nv);
     std::vector<VertexFit> fit(nv);
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
@@ -334,7 +381,27 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     });
     std::vector<double> ok(nv), level(nv);
     for (std::size_t v = 0; v < nv; ++v) level[v] = fit[v].wall_level, ok[v] = fit[v].ok;
-    const std::vector<double> wall_level = medianOverSurface(current.points, level, ok, 2 * o.patch_mm);
+    // The wall's level for the final fit of each vertex: the W that the vertices within
+    // wall_level_radius_mm support jointly (pooled residual curves over candidate levels
+    // spanning the vertices' own fitted W, 5th to 95th percentile, widened).
+    std::vector<double> own;
+    for (std::size_t v = 0; v < nv; ++v)
+      if (ok[v] > 0) own.push_back(level[v]);
+    std::vector<double> grid;
+    if (!own.empty()) {
+      std::sort(own.begin(), own.end());
+      const double lo = own[own.size() / 20], hi = own[own.size() - 1 - own.size() / 20];
+      const double margin = 0.25 * (hi - lo) + 1e-6;
+      constexpr int kLevels = 41;
+      for (int j = 0; j < kLevels; ++j) grid.push_back(lo - margin + (hi - lo + 2 * margin) * j / (kLevels - 1));
+    }
+    std::vector<std::vector<double>> curves(nv);
+    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
+      if (ok[v] > 0) curves[v] = wallCurve(profile[v], grid);
+    });
+    const std::vector<double> wall_level =
+        grid.empty() ? std::vector<double>(nv, NAN)
+                     : pooledWallLevel(current.points, curves, ok, grid, o.wall_level_radius_mm);
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
       fit[v] = std::isfinite(wall_level[v]) ? fitVertex(profile[v], wall_level[v]) : VertexFit{};
     });

@@ -11,9 +11,10 @@
 // current surface: intensity(d) = L + (W − L)·G(d − δ) + (B − W)·G(d − δ − h): lumen L
 // inside, a dark band W (the wall, and any dark tissue on it) of width h, outer tissue B
 // beyond, each edge seen through the voxel's box projected on the normal (G = fraction of
-// the box beyond the edge, exact for a planar edge and a box-averaging voxel). L, W, B and
-// h are free per vertex (so bias, flow enhancement and the tissue outside the wall, collar
-// or bath, need no model); δ is the vertex's offset.
+// the box beyond the edge, exact for a planar edge and a box-averaging voxel). L, B and h
+// are free per vertex (so bias, flow enhancement and the tissue outside the wall, collar
+// or bath, need no model), W is shared by the vertices around (wall_level_radius_mm); δ is
+// the vertex's offset.
 // Offsets are smoothed over the surface, applied, and the fit repeated.
 //
 // Positions are physical LPS mm; the mesh's triangles must be oriented so that their
@@ -50,6 +51,15 @@ struct SurfaceRefineOptions {
   // Vertices with no fitted vertex within 3·smoothing_mm (between the slices of a sparse
   // protocol) take the offsets of the fitted ones smoothed with this sigma (mm; 0 = stay).
   double fill_mm = 5.0;
+  // The wall's level W is poorly determined by one vertex's voxels (a 1 mm wall seen
+  // through 1.5 mm voxels has no pure voxel; offset, band width and W trade against each
+  // other), and the median of the vertices' own estimates carries their noise bias: with
+  // SNR 20 it shifted the edge by −0.004…−0.026 mm depending on the edge's sub-voxel phase,
+  // a false pulsation gain. So each vertex's final fit takes the W that minimises the
+  // summed residual of the vertices within this radius (mm; W is smooth: wall signal times
+  // bias field). On a static tube with SNR 20, pooled over 6 mm the edge still moved by up
+  // to 0.014 mm, over 12 mm by ≤ 0.002 mm (RefineSurface.NoiseDoesNotBiasTheEdge).
+  double wall_level_radius_mm = 12.0;
   // Passes of fit → smooth → move.
   int iterations = 3;
 

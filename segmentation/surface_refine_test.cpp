@@ -98,6 +98,33 @@ TEST(RefineSurface, SmoothedCarryingMotionRemovesRipplesShorterThanThePatch) {
   EXPECT_EQ(smoothMotionOverSurface(from.points, carried.points, 0.0), carried.points);
 }
 
+// Mean signed radial error (mm) of the refined vertices in |z| <= 8 mm, averaged over
+// `seeds` noise draws.
+double meanSignedError(double R, double sigma, int seeds, const SurfaceRefineOptions& o) {
+  double s = 0;
+  int n = 0;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    const std::vector<Vec3> out = refineSurface(tubeImage(R, 1.0, sigma, seed), startMesh(R + 0.1, 0.0), o);
+    for (const Vec3& p : out)
+      if (std::abs(p.z()) <= 8) s += std::hypot(p.x(), p.y()) - R, ++n;
+  }
+  return s / n;
+}
+
+TEST(RefineSurface, NoiseDoesNotBiasTheEdge) {
+  // The wall level W is poorly determined per vertex, and a noisy W shifts the edge by an
+  // amount that depends on its sub-voxel phase: a false pulsation gain as the wall moves
+  // through the voxels. Pooling W's evidence over 12 mm keeps noisy fits (SNR 20, 4 draws)
+  // where the noise-free ones are. Measured: |noisy − noise-free| at most 0.0015 mm over
+  // R = 9.3 ... 9.7; pooled over 6 mm up to 0.0137 mm (fails).
+  double worst = 0;
+  for (double R : {9.3, 9.4, 9.5, 9.7}) {
+    const SurfaceRefineOptions o;
+    worst = std::max(worst, std::abs(meanSignedError(R, 0.05, 4, o) - meanSignedError(R, 0.0, 1, o)));
+  }
+  EXPECT_LT(worst, 0.006);
+}
+
 TEST(RefineSurface, OptionsAreChecked) {
   SurfaceRefineOptions o;
   EXPECT_TRUE(o.validate().empty());
@@ -109,3 +136,4 @@ TEST(RefineSurface, OptionsAreChecked) {
 
 }  // namespace
 }  // namespace arteria::segmentation
+

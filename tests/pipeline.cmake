@@ -1,9 +1,9 @@
 # Images to stiffness end to end: phantom -> segment -> estimate, E per region within 10%
 # of the truth and the strapped (stiffest) region found stiffest (issue 7). Measured on the
 # default phantom (segmentation with its temporal rank step, the blends between region cores
-# in no region): -4.5, -5.2, +1.6, -5.6, -6.7% (before the phantom's exact cell response and
-# the motion smoothing -4.5, -5.8, +1.9, -6.1, -6.9%, noise draws 1-6 all within 6.9%;
-# docs/assimilation.md).
+# in no region): -2.8, -3.2, +1.2, -3.6, -5.2% (2026-12-23; before the phantom's exact cell
+# response, the motion smoothing and the pooled wall level -4.5, -5.8, +1.9, -6.1, -6.9%,
+# noise draws 1-6 then all within 6.9%; docs/assimilation.md).
 if(TARGET arteria-estimate AND TARGET arteria-segment AND TARGET arteria-phantom)
   add_test(NAME pipeline_images_to_stiffness
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/pipeline_e2e.sh ${CMAKE_BINARY_DIR}/bin ${ARTERIA_TEST_PYTHON}
