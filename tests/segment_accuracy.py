@@ -140,6 +140,17 @@ def main():
         near = np.abs(k - np.round(k)) * img["spacing_mm"][2] <= 0.5 * img["slice_thickness_mm"]
         report["in_slice_vertices"] = int(near.sum())
         report["in_slice_mean_abs_radial_error_mm"] = float(errors.reshape(-1)[near].mean())
+        # Pulsation amplitude per region over the vertices within a slice in every frame
+        # (what the images see; the rest follow by interpolation between the slices).
+        seen = near.reshape(frames, nodes).all(axis=0)
+        report["in_slice_regions"] = []
+        for reg in truth["regions"]:
+            mask = (s_ref >= reg["core_start_mm"]) & (s_ref <= reg["core_end_mm"]) & seen
+            if mask.sum() == 0:
+                continue
+            a_seg, a_true = np.ptp(r_all[:, mask].mean(axis=1)), np.ptp(r_true[:, mask].mean(axis=1))
+            report["in_slice_regions"].append({"index": reg["index"], "vertices": int(mask.sum()),
+                                               "relative_error": float((a_seg - a_true) / a_true)})
     print(json.dumps(report, indent=1))
 
     if args.max_mean_error is not None and mean_error > args.max_mean_error:
