@@ -82,6 +82,9 @@ int runTool(CLI::App& app, int argc, char** argv, const std::function<void()>& b
   } catch (const InvalidOption& e) {
     std::fprintf(stderr, "%s: error: %s\n", name.c_str(), e.what());
     return 2;
+  } catch (const Failed& e) {
+    std::fprintf(stderr, "%s: failed: %s\n", name.c_str(), e.what());
+    return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "%s: internal error: %s\n", name.c_str(), e.what());
     return 1;

@@ -44,6 +44,14 @@ class InvalidOption : public Error {
       : Error("option " + option + ": " + problem) {}
 };
 
+// Usable input on which the method did not succeed (a registration that mapped everything
+// out of its floating image): no result is written. Tools exit 1, as for internal
+// failures, but say it is a failure on these data, not a bug.
+class Failed : public Error {
+ public:
+  Failed(const std::string& step, const std::string& problem) : Error(step + ": " + problem) {}
+};
+
 // The user (or a progress callback) asked an algorithm to stop.
 class Cancelled : public Error {
  public:

@@ -112,6 +112,13 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
   const RegistrationResult onto_reference =
       registerImages(result.template_image, result.reference, options.template_registration, masks,
                      nullptr, subRange(progress, 0.45, 0.55));
+  // A registration that mapped the whole reference out of its floating image placed
+  // nothing; carrying the mesh with it would return a surface that looks like a result.
+  if (onto_reference.summary.overlap_lost)
+    throw Failed("template registration",
+                 "lost the overlap at level " + std::to_string(onto_reference.summary.overlap_lost_level) +
+                     " (its transform maps the reference out of the template): no surface can be placed;"
+                     " a finer --template-grid-start may hold it");
   result.reference_mesh = result.template_mesh;
   result.reference_mesh.points = mapPoints(onto_reference.transform, result.template_mesh.points);
   if (cylinder && options.template_radial_only)
@@ -133,6 +140,9 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
   result.surfaces.time_s = series.time_s;
   result.summary.frame_refinements.resize(series.frameCount());
   for (std::size_t f = 0; f < series.frameCount(); ++f) {
+    if (to_frames.summaries[f].overlap_lost)
+      throw Failed("registration of the reference to frame " + std::to_string(f),
+                   "lost the overlap: no surface can be placed in that frame");
     std::vector<Vec3> moved = mapPoints(to_frames.transforms[f], result.reference_mesh.points);
     if (cylinder && options.frames_radial_only)
       keepRadialMotion(*cylinder, result.reference_mesh.points, moved);

@@ -133,7 +133,7 @@ ImageF buildReferenceImage(const ImageSeries& series, int reference_frame,
 // The whole pipeline with the cylinder template, built on the reference's grid with
 // intensities estimated from the reference along the cylinder.
 // Throws InvalidInput (series with fewer than 2 frames, NaN voxels, cylinder outside the
-// image), InvalidOption (options), Cancelled.
+// image), InvalidOption (options), Failed (a registration lost its overlap), Cancelled.
 SegmentationResult segmentSeries(const ImageSeries& series, const Cylinder& cylinder,
                                  const SegmentationOptions& options = {},
                                  const ProgressCallback& progress = {});

@@ -3,6 +3,11 @@
 set(seg_e2e ${CMAKE_CURRENT_SOURCE_DIR}/segment_e2e.sh ${CMAKE_BINARY_DIR}/bin ${ARTERIA_TEST_PYTHON}
     ${PROJECT_SOURCE_DIR})
 
+# A registration that loses the overlap is an error (exit 1, one line), not a result.
+add_test(NAME segment_registration_failure
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/segment_failure.sh ${CMAKE_BINARY_DIR}/bin
+          ${CMAKE_CURRENT_BINARY_DIR}/segment_failure)
+
 add_test(NAME segment_bad_input
   COMMAND ${ARTERIA_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/segment_bad_input.py
           ${CMAKE_BINARY_DIR}/bin ${CMAKE_CURRENT_BINARY_DIR}/segment_bad_input)
