@@ -146,6 +146,8 @@ int main(int argc, char** argv) {
   app.add_option("--refine-patch-mm", refine.patch_mm, "Refinement: radius of the voxels fitting each vertex (mm)");
   app.add_option("--refine-smoothing-mm", refine.smoothing_mm, "Refinement: smoothing of the offsets over the surface (mm)");
   app.add_option("--refine-iterations", refine.iterations, "Refinement: passes of fit, smooth, move");
+  app.add_option("--constant-tissue-passes", options.constant_tissue_passes,
+                 "Refinement passes per frame with each vertex's band width and wall level fixed to their medians over the frames (0 = none)");
   app.add_option("--motion-smoothing-mm", options.motion_smoothing_mm,
                  "Before each refinement, smooth the motion that carried the mesh there (Gaussian sigma, mm; 0 = off)");
   app.add_option("--refine-dark-mm", refine.extra_dark_mm,

@@ -102,6 +102,24 @@ std::vector<Vec3> refined(const ImageF& image, const TriangleMesh& mesh, const s
   return refineSurface(image, m, options.refine, &summary);
 }
 
+// Per vertex, the median over the frames' refinements of a tissue property (NaN where
+// fewer than half the frames fitted the vertex).
+std::vector<double> medianOverFrames(const std::vector<SurfaceRefineSummary>& frames,
+                                     std::vector<double> VertexTissue::*property, std::size_t vertices) {
+  std::vector<double> out(vertices, NAN), values;
+  for (std::size_t v = 0; v < vertices; ++v) {
+    values.clear();
+    for (const SurfaceRefineSummary& f : frames) {
+      const std::vector<double>& p = f.tissue.*property;
+      if (p.size() == vertices && std::isfinite(p[v])) values.push_back(p[v]);
+    }
+    if (values.empty() || 2 * values.size() < frames.size()) continue;
+    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+    out[v] = values[values.size() / 2];
+  }
+  return out;
+}
+
 // Steps 2 and 3 once the reference and the template exist.
 void propagate(const ImageSeries& series, const SegmentationOptions& options,
                const LabelImage* mask, const Cylinder* cylinder, SegmentationResult& result,
@@ -153,6 +171,20 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
     frames_refine_s += secondsSince(t);
     result.summary.frame_registrations.push_back(to_frames.summaries[f]);
   }
+  if (options.refine.enabled && options.refine.iterations > 0 && options.constant_tissue_passes > 0) {
+    const auto t = Clock::now();
+    const std::size_t nv = result.reference_mesh.points.size();
+    const VertexTissue tissue{medianOverFrames(result.summary.frame_refinements, &VertexTissue::band_mm, nv),
+                              medianOverFrames(result.summary.frame_refinements, &VertexTissue::wall_level, nv)};
+    SurfaceRefineOptions again = options.refine;
+    again.iterations = options.constant_tissue_passes;
+    TriangleMesh m = result.reference_mesh;
+    for (std::size_t f = 0; f < series.frameCount(); ++f) {
+      m.points = result.surfaces.points[f];
+      result.surfaces.points[f] = refineSurface(series.frames[f], m, again, nullptr, &tissue);
+    }
+    frames_refine_s += secondsSince(t);
+  }
   result.summary.frames_time_s = secondsSince(start) - frames_refine_s;  // registrations only
   result.summary.refine_time_s = refine_s + frames_refine_s;
   result.summary.temporal_rank = truncateTemporalRank(result.surfaces.points, options.temporal_rank);
@@ -167,6 +199,7 @@ std::string SegmentationOptions::validate() const {
   if (auto p = template_mesh.validate(); !p.empty()) return "template mesh: " + p;
   if (!(mask_margin_mm > 0)) return "mask_margin_mm must be positive";
   if (!(motion_smoothing_mm >= 0)) return "motion smoothing must be non-negative";
+  if (constant_tissue_passes < 0) return "constant tissue passes must be non-negative";
   if (auto p = refine.validate(); !p.empty()) return p;
   if (auto p = temporal_rank.validate(); !p.empty()) return p;
   return {};

@@ -80,6 +80,15 @@ struct SegmentationOptions {
   // (docs/segmentation.md). Only with the refinement on: the refinement restores the detail
   // the smoothing takes.
   double motion_smoothing_mm = 2.0;
+  // After every frame is refined, each vertex's dark band width and wall level are fixed to
+  // their medians over the frames, and every frame gets this many more refinement passes
+  // (0 = none). The wall and what lies on it do not change over the cycle; refitted on each
+  // noisy frame, width and level trade against each other (a wide pale band or a narrow dark
+  // one) and against the lumen edge: in the 13-slice protocol's strapped slices the pooled W
+  // ran from −0.02 to 0.21 and the band from 1.3 to 1.9 mm between frames, the radius
+  // following by ±0.1 mm, and the pulsation read +12…+21% too large; with the medians
+  // +7…+12% (docs/segmentation.md).
+  int constant_tissue_passes = 1;
 
   // Last, on the finished series: the node trajectories projected onto their leading
   // temporal modes (temporal_rank.hpp), which removes most of the frame-to-frame

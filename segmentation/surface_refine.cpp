@@ -55,6 +55,7 @@ struct VertexFit {
   bool ok = false;
   double offset = 0;  // of the lumen edge from the current surface, mm
   double wall_level = 0;  // W, image units
+  double band_mm = 0;     // h, the dark band's width
 };
 
 constexpr double kStep = 0.05;  // offset search step (mm); band widths are multiples of it
@@ -113,21 +114,28 @@ Profile makeProfile(const std::vector<Sample>& s, const BoxEdge& response, const
 // fat, a stent): its width is searched too, from the wall to the wall plus `extra_dark_mm`,
 // so that the band's far edge does not pull the lumen edge.
 //
+// With `band_mm` finite only that band width (the nearest searched) is tried.
 // With `wall_level` finite, W is fixed to it: where the normal runs along a grid axis every
 // voxel column sees the wall at the same phase, and the offset, the band's width and its
 // level cannot all be told apart from the two partial-volume voxels across a thin wall.
-VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
+VertexFit fitVertex(const Profile& p, double wall_level = NAN, double band_mm = NAN) {
   const bool fixed_w = std::isfinite(wall_level);
+  // A given band width: the nearest one searched.
+  const int only_w = std::isfinite(band_mm)
+                         ? p.w_lo + p.w_step * std::clamp(static_cast<int>(std::lround((band_mm / kStep - p.w_lo) / p.w_step)),
+                                                          0, (p.w_hi - p.w_lo) / p.w_step)
+                         : -1;
   VertexFit out;
   const int n = p.n;
   if (n == 0) return out;
-  std::vector<double> rss(2 * n + 1, INFINITY), level(2 * n + 1, 0.0);
+  std::vector<double> rss(2 * n + 1, INFINITY), level(2 * n + 1, 0.0), band(2 * n + 1, 0.0);
   double best = INFINITY;
   int best_k = 0;
   std::size_t pair = 0;
   for (int k = -n; k <= n; ++k) {
     const std::size_t ka = static_cast<std::size_t>(k - p.m_lo);
     for (int w = p.w_lo; w <= p.w_hi; w += p.w_step, ++pair) {
+      if (only_w >= 0 && w != only_w) continue;
       const std::size_t kc = ka + static_cast<std::size_t>(w);
       const double sac = p.sac[pair];
       // Rows (1 − a, a − c, c) for lumen, dark band, outer tissue.
@@ -158,7 +166,7 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
       }
       if (!(lumen > wall)) continue;  // the lumen is the bright side
       r = std::max(0.0, r);
-      if (r < rss[k + n]) rss[k + n] = r, level[k + n] = wall;
+      if (r < rss[k + n]) rss[k + n] = r, level[k + n] = wall, band[k + n] = w * kStep;
     }
     if (rss[k + n] < best) best = rss[k + n], best_k = k;
   }
@@ -172,6 +180,7 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN) {
   out.ok = true;
   out.offset = offset;
   out.wall_level = level[best_k + n];
+  out.band_mm = band[best_k + n];
   return out;
 }
 
@@ -311,7 +320,10 @@ std::vector<Vec3> vertexNormals(const TriangleMesh& mesh) {
 }
 
 std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
-                                const SurfaceRefineOptions& o, SurfaceRefineSummary* summary) {
+                                const SurfaceRefineOptions& o, SurfaceRefineSummary* summary,
+                                const VertexTissue* fixed) {
+  if (fixed && (fixed->band_mm.size() != mesh.points.size() || fixed->wall_level.size() != mesh.points.size()))
+    throw InvalidInput("refinement", "one band width and wall level per vertex expected");
   if (auto p = o.validate(); !p.empty()) throw InvalidOption("refinement", p);
   if (image.components != 1) throw InvalidInput("image", "refinement needs a scalar image");
   const ImageGeometry& g = image.geometry;
@@ -319,6 +331,7 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
   const std::size_t nv = mesh.points.size();
   std::vector<double> total(nv, 0.0);
   std::vector<char> fitted_any(nv, 0);
+  VertexTissue last{std::vector<double>(nv, NAN), std::vector<double>(nv, NAN)};  // of each last fit
   // Voxel axes in physical space, scaled by the spacing: the box a voxel averages over.
   std::array<Vec3, 3> box;
   for (int a = 0; a < 3; ++a) box[a] = g.direction.col(a) * (a < g.dimension ? g.spacing[a] : 0.0);
@@ -399,11 +412,15 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
       if (ok[v] > 0) curves[v] = wallCurve(profile[v], grid);
     });
-    const std::vector<double> wall_level =
+    std::vector<double> wall_level =
         grid.empty() ? std::vector<double>(nv, NAN)
                      : pooledWallLevel(current.points, curves, ok, grid, o.wall_level_radius_mm);
+    if (fixed)
+      for (std::size_t v = 0; v < nv; ++v)
+        if (std::isfinite(fixed->wall_level[v])) wall_level[v] = fixed->wall_level[v];
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
-      fit[v] = std::isfinite(wall_level[v]) ? fitVertex(profile[v], wall_level[v]) : VertexFit{};
+      fit[v] = std::isfinite(wall_level[v]) ? fitVertex(profile[v], wall_level[v], fixed ? fixed->band_mm[v] : NAN)
+                                            : VertexFit{};
     });
     std::vector<double> offset(nv);
     for (std::size_t v = 0; v < nv; ++v) offset[v] = fit[v].offset, ok[v] = fit[v].ok;
@@ -420,7 +437,7 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     for (std::size_t v = 0; v < nv; ++v) {
       current.points[v] += smooth[v] * normals[v];
       total[v] += smooth[v];
-      if (fit[v].ok) fitted_any[v] = 1;
+      if (fit[v].ok) fitted_any[v] = 1, last.band_mm[v] = fit[v].band_mm, last.wall_level[v] = fit[v].wall_level;
     }
   }
   if (summary) {
@@ -430,6 +447,7 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
     for (double t : total) a += std::abs(t), s += t;
     summary->mean_abs_offset_mm = nv ? a / nv : 0;
     summary->mean_signed_offset_mm = nv ? s / nv : 0;
+    summary->tissue = std::move(last);
   }
   return current.points;
 }

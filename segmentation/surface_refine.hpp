@@ -66,20 +66,32 @@ struct SurfaceRefineOptions {
   std::string validate() const;
 };
 
+// Per vertex (same order as the mesh's points): the dark band's width h (mm) and the wall's
+// level W (image units) of the refinement's model; NaN = not known.
+struct VertexTissue {
+  std::vector<double> band_mm, wall_level;
+};
+
 struct SurfaceRefineSummary {
   int vertices = 0;
   int vertices_fitted = 0;    // vertices with enough voxels and a bright-lumen fit
   double mean_abs_offset_mm = 0;  // total |movement| along the normals, over all passes
   double mean_signed_offset_mm = 0;
+  // Per vertex, the band width and wall level of its last fit (NaN where never fitted).
+  VertexTissue tissue;
 };
 
 // The refined vertex positions (same order as mesh.points). Vertices without data (no
 // voxel near them, e.g. between the slices of a sparse protocol) follow the smoothed
-// offsets of their neighbours (fill_mm), or stay. Throws InvalidInput for a non-manifold mesh,
-// InvalidOption for bad options.
+// offsets of their neighbours (fill_mm), or stay. With `fixed`, each vertex's final fit keeps
+// its band width (the nearest searched) and wall level where they are finite — tissue
+// properties measured elsewhere (the segmentation passes their medians over the frames).
+// Throws InvalidInput for a non-manifold mesh or `fixed` of the wrong size, InvalidOption
+// for bad options.
 std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
                                 const SurfaceRefineOptions& options = {},
-                                SurfaceRefineSummary* summary = nullptr);
+                                SurfaceRefineSummary* summary = nullptr,
+                                const VertexTissue* fixed = nullptr);
 
 // `to` with each point's motion from `from` replaced by the Gaussian-weighted mean (sigma
 // `sigma_mm`, cut at 3 sigma, distances between the `from` points) of the motions near it;
