@@ -125,6 +125,39 @@ TEST(RefineSurface, NoiseDoesNotBiasTheEdge) {
   EXPECT_LT(worst, 0.006);
 }
 
+TEST(RefineSurface, FixedTissueIsKeptAndReported) {
+  // The segmentation holds each vertex's band width and wall level at their medians over
+  // the frames: given them, the final fits use them, and the summary reports what was used.
+  const double R = 8.3;
+  const ImageF image = tubeImage(R, 1.0, 0.0, 1);
+  const TriangleMesh mesh = startMesh(R + 0.3, 0.0);
+  SurfaceRefineSummary free_fit;
+  refineSurface(image, mesh, {}, &free_fit);
+  ASSERT_EQ(free_fit.tissue.band_mm.size(), mesh.points.size());
+  const std::size_t nv = mesh.points.size();
+  // The truth (band 1 mm, W 0.1) held: as accurate as the free fit.
+  VertexTissue truth{std::vector<double>(nv, 1.0), std::vector<double>(nv, 0.1)};
+  EXPECT_LT(meanRadialError(refineSurface(image, mesh, {}, nullptr, &truth), R), 0.03);
+  // A width between those searched takes the nearest; NaN leaves a vertex free.
+  VertexTissue fixed{std::vector<double>(nv, 1.26), std::vector<double>(nv, 0.1)};
+  fixed.band_mm[0] = fixed.wall_level[0] = NAN;
+  SurfaceRefineSummary held;
+  const std::vector<Vec3> out = refineSurface(image, mesh, {}, &held, &fixed);
+  int checked = 0;
+  for (std::size_t v = 1; v < nv; ++v) {
+    if (!std::isfinite(held.tissue.band_mm[v])) continue;
+    EXPECT_NEAR(held.tissue.band_mm[v], 1.25, 1e-9);
+    EXPECT_DOUBLE_EQ(held.tissue.wall_level[v], 0.1);
+    ++checked;
+  }
+  EXPECT_GT(checked, static_cast<int>(nv) / 2);
+  // Measured: a band held 0.25 mm too wide puts the edge 0.09 mm off: why the frames hold
+  // their own median, not a width measured on another image.
+  EXPECT_GT(meanRadialError(out, R), 0.05);
+  VertexTissue wrong{std::vector<double>(nv - 1, 1.0), std::vector<double>(nv - 1, 0.1)};
+  EXPECT_THROW(refineSurface(image, mesh, {}, nullptr, &wrong), InvalidInput);
+}
+
 TEST(RefineSurface, OptionsAreChecked) {
   SurfaceRefineOptions o;
   EXPECT_TRUE(o.validate().empty());
