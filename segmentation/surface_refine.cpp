@@ -108,6 +108,34 @@ Profile makeProfile(const std::vector<Sample>& s, const BoxEdge& response, const
   return p;
 }
 
+// The normal equations of one trial (lumen edge at offset index k, band width w) for the
+// levels (L, W, B): rows (1 − a, a − c, c) for lumen, dark band, outer tissue, with a the
+// lumen edge's response and c the band's far edge's. Called for every pair (k, w) of
+// `p`, in the profile's order: f(k, w, A, b).
+template <class F>
+void forEachTrial(const Profile& p, F&& f) {
+  std::size_t pair = 0;
+  for (int k = -p.n; k <= p.n; ++k) {
+    const std::size_t ka = static_cast<std::size_t>(k - p.m_lo);
+    for (int w = p.w_lo; w <= p.w_hi; w += p.w_step, ++pair) {
+      const std::size_t kc = ka + static_cast<std::size_t>(w);
+      const double sac = p.sac[pair];
+      Eigen::Matrix3d A;
+      A(0, 0) = p.count - 2 * p.sa[ka] + p.saa[ka];
+      A(0, 1) = A(1, 0) = p.sa[ka] - p.sa[kc] - p.saa[ka] + sac;
+      A(0, 2) = A(2, 0) = p.sa[kc] - sac;
+      A(1, 1) = p.saa[ka] - 2 * sac + p.saa[kc];
+      A(1, 2) = A(2, 1) = sac - p.saa[kc];
+      A(2, 2) = p.saa[kc];
+      // A small ridge keeps the system solvable when one tissue is barely seen (no voxel
+      // beyond the band, say).
+      A.diagonal().array() += 1e-6;
+      const Eigen::Vector3d b(p.sy - p.sya[ka], p.sya[ka] - p.sya[kc], p.sya[kc]);
+      f(k, w, A, b);
+    }
+  }
+}
+
 // Offset of the lumen edge (variable projection: for each trial offset and dark-band width
 // the levels L, W, B are a linear least-squares problem). The dark band beyond the lumen
 // edge is the wall plus whatever dark tissue lies on it (the phantom's collar and strap;
@@ -129,47 +157,30 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN, double band_mm = 
   const int n = p.n;
   if (n == 0) return out;
   std::vector<double> rss(2 * n + 1, INFINITY), level(2 * n + 1, 0.0), band(2 * n + 1, 0.0);
+  forEachTrial(p, [&](int k, int w, const Eigen::Matrix3d& A, const Eigen::Vector3d& b) {
+    if (only_w >= 0 && w != only_w) return;
+    double r, lumen, wall;
+    if (fixed_w) {
+      // Unknowns L, B against y − W·(a − c).
+      Eigen::Matrix2d M;
+      M << A(0, 0), A(0, 2), A(2, 0), A(2, 2);
+      const Eigen::Vector2d rhs(b[0] - wall_level * A(0, 1), b[2] - wall_level * A(2, 1));
+      const Eigen::Vector2d lev = M.ldlt().solve(rhs);
+      lumen = lev[0], wall = wall_level;
+      r = p.yy - 2 * wall_level * b[1] + wall_level * wall_level * A(1, 1) - lev.dot(rhs);
+    } else {
+      const Eigen::Vector3d lev = A.ldlt().solve(b);
+      lumen = lev[0], wall = lev[1];
+      r = p.yy - lev.dot(b);
+    }
+    if (!(lumen > wall)) return;  // the lumen is the bright side
+    r = std::max(0.0, r);
+    if (r < rss[k + n]) rss[k + n] = r, level[k + n] = wall, band[k + n] = w * kStep;
+  });
   double best = INFINITY;
   int best_k = 0;
-  std::size_t pair = 0;
-  for (int k = -n; k <= n; ++k) {
-    const std::size_t ka = static_cast<std::size_t>(k - p.m_lo);
-    for (int w = p.w_lo; w <= p.w_hi; w += p.w_step, ++pair) {
-      if (only_w >= 0 && w != only_w) continue;
-      const std::size_t kc = ka + static_cast<std::size_t>(w);
-      const double sac = p.sac[pair];
-      // Rows (1 − a, a − c, c) for lumen, dark band, outer tissue.
-      Eigen::Matrix3d A;
-      A(0, 0) = p.count - 2 * p.sa[ka] + p.saa[ka];
-      A(0, 1) = A(1, 0) = p.sa[ka] - p.sa[kc] - p.saa[ka] + sac;
-      A(0, 2) = A(2, 0) = p.sa[kc] - sac;
-      A(1, 1) = p.saa[ka] - 2 * sac + p.saa[kc];
-      A(1, 2) = A(2, 1) = sac - p.saa[kc];
-      A(2, 2) = p.saa[kc];
-      // A small ridge keeps the system solvable when one tissue is barely seen (no voxel
-      // beyond the band, say).
-      A.diagonal().array() += 1e-6;
-      const Eigen::Vector3d b(p.sy - p.sya[ka], p.sya[ka] - p.sya[kc], p.sya[kc]);
-      double r, lumen, wall;
-      if (fixed_w) {
-        // Unknowns L, B against y − W·(a − c).
-        Eigen::Matrix2d M;
-        M << A(0, 0), A(0, 2), A(2, 0), A(2, 2);
-        const Eigen::Vector2d rhs(b[0] - wall_level * A(0, 1), b[2] - wall_level * A(2, 1));
-        const Eigen::Vector2d lev = M.ldlt().solve(rhs);
-        lumen = lev[0], wall = wall_level;
-        r = p.yy - 2 * wall_level * b[1] + wall_level * wall_level * A(1, 1) - lev.dot(rhs);
-      } else {
-        const Eigen::Vector3d lev = A.ldlt().solve(b);
-        lumen = lev[0], wall = lev[1];
-        r = p.yy - lev.dot(b);
-      }
-      if (!(lumen > wall)) continue;  // the lumen is the bright side
-      r = std::max(0.0, r);
-      if (r < rss[k + n]) rss[k + n] = r, level[k + n] = wall, band[k + n] = w * kStep;
-    }
+  for (int k = -n; k <= n; ++k)
     if (rss[k + n] < best) best = rss[k + n], best_k = k;
-  }
   // No bright-lumen fit, or a minimum at the edge of the search range: no edge located.
   if (!std::isfinite(best) || best_k == -n || best_k == n) return out;
   double offset = best_k * kStep;
@@ -193,30 +204,21 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN, double band_mm = 
 std::vector<double> wallCurve(const Profile& p, const std::vector<double>& grid) {
   std::vector<double> curve(grid.size(), INFINITY);
   if (p.n == 0) return curve;
-  std::size_t pair = 0;
-  for (int k = -p.n; k <= p.n; ++k) {
-    const std::size_t ka = static_cast<std::size_t>(k - p.m_lo);
-    for (int w = p.w_lo; w <= p.w_hi; w += p.w_step, ++pair) {
-      const std::size_t kc = ka + static_cast<std::size_t>(w);
-      const double sac = p.sac[pair];
-      // The normal equations of fitVertex, split into (L, B) and W.
-      Eigen::Matrix2d M;
-      M << p.count - 2 * p.sa[ka] + p.saa[ka] + 1e-6, p.sa[kc] - sac, p.sa[kc] - sac, p.saa[kc] + 1e-6;
-      const Eigen::Vector2d a(p.sa[ka] - p.sa[kc] - p.saa[ka] + sac, sac - p.saa[kc]);
-      const double aww = p.saa[ka] - 2 * sac + p.saa[kc] + 1e-6;
-      const Eigen::Vector2d b(p.sy - p.sya[ka], p.sya[kc]);
-      const double bw = p.sya[ka] - p.sya[kc];
-      const auto ldlt = M.ldlt();
-      const Eigen::Vector2d mb = ldlt.solve(b), ma = ldlt.solve(a);
-      // r(W) = c0 + c1·W + c2·W², and the lumen level L(W) = mb[0] − W·ma[0].
-      const double c0 = p.yy - b.dot(mb), c1 = -2 * bw + 2 * a.dot(mb), c2 = aww - a.dot(ma);
-      for (std::size_t j = 0; j < grid.size(); ++j) {
-        const double W = grid[j];
-        if (!(mb[0] - W * ma[0] > W)) continue;
-        curve[j] = std::min(curve[j], std::max(0.0, c0 + W * (c1 + W * c2)));
-      }
+  forEachTrial(p, [&](int, int, const Eigen::Matrix3d& A, const Eigen::Vector3d& b3) {
+    // fitVertex's normal equations split into (L, B) and W.
+    Eigen::Matrix2d M;
+    M << A(0, 0), A(0, 2), A(2, 0), A(2, 2);
+    const Eigen::Vector2d a(A(0, 1), A(2, 1)), b(b3[0], b3[2]);
+    const auto ldlt = M.ldlt();
+    const Eigen::Vector2d mb = ldlt.solve(b), ma = ldlt.solve(a);
+    // r(W) = c0 + c1·W + c2·W², and the lumen level L(W) = mb[0] − W·ma[0].
+    const double c0 = p.yy - b.dot(mb), c1 = -2 * b3[1] + 2 * a.dot(mb), c2 = A(1, 1) - a.dot(ma);
+    for (std::size_t j = 0; j < grid.size(); ++j) {
+      const double W = grid[j];
+      if (!(mb[0] - W * ma[0] > W)) continue;
+      curve[j] = std::min(curve[j], std::max(0.0, c0 + W * (c1 + W * c2)));
     }
-  }
+  });
   return curve;
 }
 
@@ -247,14 +249,26 @@ std::vector<double> smoothOverSurface(const std::vector<Vec3>& points, const std
   return out;
 }
 
-// For each point, the W of `grid` minimising the summed curves of the points with ok[i]
-// within `radius_mm` (refined by a parabola through its neighbours); NaN where none is.
-std::vector<double> pooledWallLevel(const std::vector<Vec3>& points, const std::vector<std::vector<double>>& curves,
-                                    const std::vector<double>& ok, const std::vector<double>& grid,
-                                    double radius_mm) {
+// For each point with wanted[i], the W of `grid` minimising the summed wallCurve of the
+// points with ok[i] within `radius_mm` (refined by a parabola through its neighbours); NaN
+// where none is, or not wanted. Curves are computed only where a wanted point needs them.
+std::vector<double> pooledWallLevel(const std::vector<Vec3>& points, const std::vector<Profile>& profiles,
+                                    const std::vector<double>& ok, const std::vector<char>& wanted,
+                                    const std::vector<double>& grid, double radius_mm) {
   const PointHash hash(points, radius_mm);
+  std::vector<char> needed(points.size(), 0);
+  for (std::size_t v = 0; v < points.size(); ++v)
+    if (wanted[v])
+      hash.forNear(points[v], [&](int u) {
+        if (ok[u] > 0 && (points[u] - points[v]).norm() <= radius_mm) needed[u] = 1;
+      });
+  std::vector<std::vector<double>> curves(points.size());
+  tbb::parallel_for(std::size_t{0}, points.size(), [&](std::size_t u) {
+    if (needed[u]) curves[u] = wallCurve(profiles[u], grid);
+  });
   std::vector<double> out(points.size(), NAN);
   tbb::parallel_for(std::size_t{0}, points.size(), [&](std::size_t v) {
+    if (!wanted[v]) return;
     std::vector<double> sum(grid.size(), 0.0);
     int near = 0;
     hash.forNear(points[v], [&](int u) {
@@ -408,16 +422,16 @@ std::vector<Vec3> refineSurface(const ImageF& image, const TriangleMesh& mesh,
       constexpr int kLevels = 41;
       for (int j = 0; j < kLevels; ++j) grid.push_back(lo - margin + (hi - lo + 2 * margin) * j / (kLevels - 1));
     }
-    std::vector<std::vector<double>> curves(nv);
-    tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
-      if (ok[v] > 0) curves[v] = wallCurve(profile[v], grid);
-    });
+    // Vertices whose level is given (`fixed`) need no pooling.
+    std::vector<char> wanted(nv, 1);
+    if (fixed)
+      for (std::size_t v = 0; v < nv; ++v) wanted[v] = !std::isfinite(fixed->wall_level[v]);
     std::vector<double> wall_level =
         grid.empty() ? std::vector<double>(nv, NAN)
-                     : pooledWallLevel(current.points, curves, ok, grid, o.wall_level_radius_mm);
+                     : pooledWallLevel(current.points, profile, ok, wanted, grid, o.wall_level_radius_mm);
     if (fixed)
       for (std::size_t v = 0; v < nv; ++v)
-        if (std::isfinite(fixed->wall_level[v])) wall_level[v] = fixed->wall_level[v];
+        if (!wanted[v]) wall_level[v] = fixed->wall_level[v];
     tbb::parallel_for(std::size_t{0}, nv, [&](std::size_t v) {
       fit[v] = std::isfinite(wall_level[v]) ? fitVertex(profile[v], wall_level[v], fixed ? fixed->band_mm[v] : NAN)
                                             : VertexFit{};

@@ -114,17 +114,23 @@ def main():
     # Pulsation amplitude per region, over the vertices in the region's core (where E is
     # the region's own), truth sampled at the same vertices.
     s_ref = s_all.mean(axis=0)
-    regions = []
-    for reg in truth["regions"]:
-        mask = (s_ref >= reg["core_start_mm"]) & (s_ref <= reg["core_end_mm"])
-        if mask.sum() == 0:
-            continue
-        seg_r = r_all[:, mask].mean(axis=1)
-        tru_r = r_true[:, mask].mean(axis=1)
-        a_seg, a_true = np.ptp(seg_r), np.ptp(tru_r)
-        regions.append({"index": reg["index"], "strapped": bool(reg["strapped"]), "vertices": int(mask.sum()),
-                        "amplitude_mm": float(a_seg), "truth_amplitude_mm": float(a_true),
-                        "relative_error": float(abs(a_seg - a_true) / a_true)})
+
+    def amplitudes(select):
+        """(region, vertices, segmented amplitude, true amplitude) per region with vertices
+        in its core among `select`."""
+        out = []
+        for reg in truth["regions"]:
+            mask = (s_ref >= reg["core_start_mm"]) & (s_ref <= reg["core_end_mm"]) & select
+            if mask.sum() == 0:
+                continue
+            out.append((reg, int(mask.sum()), np.ptp(r_all[:, mask].mean(axis=1)),
+                        np.ptp(r_true[:, mask].mean(axis=1))))
+        return out
+
+    regions = [{"index": reg["index"], "strapped": bool(reg["strapped"]), "vertices": n,
+                "amplitude_mm": float(a_seg), "truth_amplitude_mm": float(a_true),
+                "relative_error": float(abs(a_seg - a_true) / a_true)}
+               for reg, n, a_seg, a_true in amplitudes(np.ones(nodes, bool))]
     report = {"frames": frames, "nodes": nodes, "mean_abs_radial_error_mm": mean_error,
               "mean_signed_radial_error_mm": signed_bias,
               "p95_abs_radial_error_mm": float(np.percentile(errors, 95)),
@@ -143,14 +149,9 @@ def main():
         # Pulsation amplitude per region over the vertices within a slice in every frame
         # (what the images see; the rest follow by interpolation between the slices).
         seen = near.reshape(frames, nodes).all(axis=0)
-        report["in_slice_regions"] = []
-        for reg in truth["regions"]:
-            mask = (s_ref >= reg["core_start_mm"]) & (s_ref <= reg["core_end_mm"]) & seen
-            if mask.sum() == 0:
-                continue
-            a_seg, a_true = np.ptp(r_all[:, mask].mean(axis=1)), np.ptp(r_true[:, mask].mean(axis=1))
-            report["in_slice_regions"].append({"index": reg["index"], "vertices": int(mask.sum()),
-                                               "relative_error": float((a_seg - a_true) / a_true)})
+        report["in_slice_regions"] = [
+            {"index": reg["index"], "vertices": n, "relative_error": float((a_seg - a_true) / a_true)}
+            for reg, n, a_seg, a_true in amplitudes(seen)]
     print(json.dumps(report, indent=1))
 
     if args.max_mean_error is not None and mean_error > args.max_mean_error:
