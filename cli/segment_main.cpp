@@ -186,7 +186,7 @@ int main(int argc, char** argv) {
         throw InvalidOption("--temporal-rank", "'" + temporal_rank + "' is not auto or a count >= 0");
       options.temporal_rank.rank = k;
     }
-    if (auto p = options.validate(); !p.empty()) throw InvalidOption("registration", p);
+    if (auto p = options.validate(); !p.empty()) throw InvalidOption("segmentation", p);
     if (auto p = grow.validate(); !p.empty()) throw InvalidOption("grow", p);
     const LumenSurfaceOptions surface_options{options.template_mesh.edge_mm};
     if (auto p = surface_options.validate(); !p.empty()) throw InvalidOption("--edge-mm", p);
