@@ -54,3 +54,9 @@ add_test(NAME segment_slices_accuracy
           -- --in-slices --max-mean-error 0.2 --max-amplitude-error 0.15 --max-frame-ratio 2)
 set_tests_properties(segment_volume_accuracy segment_volume_default_phantom
   segment_volume_no_temporal_rank segment_slices_accuracy PROPERTIES TIMEOUT 900)
+
+# The information limit of one slice of the seed protocol (docs/segmentation.md, "13 slices:
+# what limits the amplitudes"): tests/slice_information.py on a noise-free phantom.
+add_test(NAME segment_slice_information
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slice_information_check.sh ${CMAKE_BINARY_DIR}/bin
+          ${ARTERIA_TEST_PYTHON} ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/slice_information)

@@ -116,21 +116,31 @@ def main():
     s_ref = s_all.mean(axis=0)
 
     def amplitudes(select):
-        """(region, vertices, segmented amplitude, true amplitude) per region with vertices
-        in its core among `select`."""
+        """Per region with vertices in its core among `select`: the region, its vertex count,
+        and the segmented and true mean radius over those vertices, frame by frame."""
         out = []
         for reg in truth["regions"]:
             mask = (s_ref >= reg["core_start_mm"]) & (s_ref <= reg["core_end_mm"]) & select
             if mask.sum() == 0:
                 continue
-            out.append((reg, int(mask.sum()), np.ptp(r_all[:, mask].mean(axis=1)),
-                        np.ptp(r_true[:, mask].mean(axis=1))))
+            out.append((reg, int(mask.sum()), r_all[:, mask].mean(axis=1),
+                        r_true[:, mask].mean(axis=1)))
         return out
 
+    def frame_statistics(seg, true):
+        """How the region's per-frame error splits: the least-squares slope of the error on
+        the true radius (a gain: +0.05 = the pulsation read 5% large) and the sd of what is
+        left (frame-to-frame scatter, mm). max - min over the frames turns scatter into an
+        amplitude error too, the larger the more frames."""
+        dt, e = true - true.mean(), (seg - true) - (seg - true).mean()
+        gain = float((e * dt).sum() / (dt * dt).sum()) if (dt * dt).sum() > 0 else 0.0
+        return {"gain": gain, "frame_scatter_mm": float((e - gain * dt).std())}
+
     regions = [{"index": reg["index"], "strapped": bool(reg["strapped"]), "vertices": n,
-                "amplitude_mm": float(a_seg), "truth_amplitude_mm": float(a_true),
-                "relative_error": float(abs(a_seg - a_true) / a_true)}
-               for reg, n, a_seg, a_true in amplitudes(np.ones(nodes, bool))]
+                "amplitude_mm": float(np.ptp(seg)), "truth_amplitude_mm": float(np.ptp(true)),
+                "relative_error": float(abs(np.ptp(seg) - np.ptp(true)) / np.ptp(true)),
+                **frame_statistics(seg, true)}
+               for reg, n, seg, true in amplitudes(np.ones(nodes, bool))]
     report = {"frames": frames, "nodes": nodes, "mean_abs_radial_error_mm": mean_error,
               "mean_signed_radial_error_mm": signed_bias,
               "p95_abs_radial_error_mm": float(np.percentile(errors, 95)),
@@ -150,8 +160,20 @@ def main():
         # (what the images see; the rest follow by interpolation between the slices).
         seen = near.reshape(frames, nodes).all(axis=0)
         report["in_slice_regions"] = [
-            {"index": reg["index"], "vertices": n, "relative_error": float((a_seg - a_true) / a_true)}
-            for reg, n, a_seg, a_true in amplitudes(seen)]
+            {"index": reg["index"], "vertices": n,
+             "relative_error": float((np.ptp(seg) - np.ptp(true)) / np.ptp(true)),
+             **frame_statistics(seg, true)}
+            for reg, n, seg, true in amplitudes(seen)]
+        # Per slice, its ring (the vertices within it in every frame): how its mean radius
+        # errs from frame to frame (against tests/slice_information.py's bound).
+        slice_of = np.round(k.reshape(frames, nodes)[0]).astype(int)
+        report["slices"] = []
+        for index in np.unique(slice_of[seen]):
+            ring = seen & (slice_of == index)
+            seg, true = r_all[:, ring].mean(axis=1), r_true[:, ring].mean(axis=1)
+            report["slices"].append({"slice": int(index), "vertices": int(ring.sum()),
+                                     "s_mm": round(float(s_ref[ring].mean()), 2),
+                                     **frame_statistics(seg, true)})
     print(json.dumps(report, indent=1))
 
     if args.max_mean_error is not None and mean_error > args.max_mean_error:
