@@ -199,6 +199,15 @@ int main(int argc, char** argv) {
         registerImages(reference, floating, options, masks, nullptr, run.progress());
     run.endProgress();
     run.log()->info("{}", result.summary.briefReport());
+    // A field that maps the whole reference out of F is not a registration, whatever its
+    // residual: no result files, exit 1 (as arteria-segment does).
+    if (result.summary.overlap_lost)
+      throw Failed("registration",
+                   "lost the overlap at level " + std::to_string(result.summary.overlap_lost_level) +
+                       " (the transform maps the reference out of the floating image or its mask):"
+                       " nothing written (where the images do not pin the motion along some"
+                       " direction, as along a straight tube's axis, the field can slide away;"
+                       " see docs/registration.md)");
 
     const ImageF field = result.transform.denseField(reference.geometry);
     writeDisplacementField(run.file("displacement.nii.gz"), field);

@@ -9,6 +9,7 @@ usage: register_e2e.py MODE ARTERIA_REGISTER WORKDIR
              intensity models and with --no-intensity
   badinput   different dimension, empty mask, NaN voxels, unreadable file: exit 2, one
              line, no result files in DIR
+  failure    a pair whose registration loses the overlap: exit 1, one line, only the log
 """
 import csv
 import json
@@ -219,11 +220,29 @@ def badinput(exe, work):
               f"{name}: nothing written in DIR ({results})")
 
 
+def failure(exe, work):
+    """A pair whose registration loses the overlap: a straight tube through the whole image
+    (nothing pins the motion along its axis) that dilates and changes contrast. The field
+    slides ~46 mm along the axis at the second level (docs/registration.md): exit 1, one
+    line, nothing but the log in DIR."""
+    aff = lps_affine(np.eye(3), [1.5, 1.5, 1.5], [0, 0, 0])
+    x, y, _ = np.mgrid[0:32, 0:32, 0:32]
+    r = np.hypot(x - 16, y - 16)
+    nib.save(nib.Nifti1Image(((r < 6) * 1.0 + 0.2).astype(np.float32), aff), f"{work}/ref.nii.gz")
+    nib.save(nib.Nifti1Image(((r < 7) * 0.5 + 0.1).astype(np.float32), aff), f"{work}/flo.nii.gz")
+    out = f"{work}/out"
+    r = run([exe, "--ref", f"{work}/ref.nii.gz", "--flo", f"{work}/flo.nii.gz", "--out", out, "--quiet"],
+            expect=1)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    check(len(lines) == 1 and "failed: registration: lost the overlap" in lines[0], f"one failure line: {lines}")
+    check(sorted(os.listdir(out)) == ["log.txt"], f"nothing but the log in DIR ({os.listdir(out)})")
+
+
 def main():
     mode, exe, work = sys.argv[1], sys.argv[2], sys.argv[3]
     shutil.rmtree(work, ignore_errors=True)
     os.makedirs(work)
-    {"synthetic": synthetic, "real": real, "badinput": badinput}[mode](exe, work)
+    {"synthetic": synthetic, "real": real, "badinput": badinput, "failure": failure}[mode](exe, work)
     print("PASS", mode)
 
 
