@@ -32,6 +32,18 @@ def truth_rings(phantom_dir):
     return truth, ring_s, centres, radii, time
 
 
+def slice_ring(truth, ring_s, centres, radii, k):
+    """The truth rings that slice k of the series holds (within half its thickness of the
+    ring nearest the slice's centre): (index of that ring, mask of the rings, their mean
+    radius per frame)."""
+    image = truth["image"]
+    centre = (np.asarray(image["origin_lps_mm"])
+              + np.asarray(image["direction_columns"]).T[:, 2] * image["spacing_mm"][2] * k)
+    nearest = int(np.argmin(np.linalg.norm(centres[0] - centre, axis=1)))
+    inside = np.abs(ring_s - ring_s[nearest]) <= 0.5 * image["slice_thickness_mm"]
+    return nearest, inside, radii[:, inside].mean(axis=1)
+
+
 def tube_coordinates(points, centre_line, ring_s):
     """Arc length and distance of each point to the polyline through centre_line."""
     a, b = centre_line[:-1], centre_line[1:]

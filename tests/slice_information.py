@@ -27,7 +27,7 @@ import sys
 import nibabel as nib
 import numpy as np
 
-from segment_accuracy import truth_rings
+from segment_accuracy import slice_ring, truth_rings
 
 
 def main():
@@ -44,9 +44,6 @@ def main():
             return 2
     sigma = config["lumen"] / args.snr
     truth, ring_s, centres, radii, _ = truth_rings(args.phantom)
-    image = truth["image"]
-    origin = np.asarray(image["origin_lps_mm"])
-    axis_k = np.asarray(image["direction_columns"]).T[:, 2]
     frames = np.asarray(nib.load(args.phantom + "/cine.nii.gz").dataobj, dtype=float)  # i, j, k, t
     if frames.ndim != 4 or frames.shape[2] < 1:
         print(f"{args.phantom}/cine.nii.gz: expected a 4D series", file=sys.stderr)
@@ -54,10 +51,8 @@ def main():
 
     slices = []
     for k in range(frames.shape[2]):
-        centre = origin + axis_k * image["spacing_mm"][2] * k
-        s_k = float(ring_s[np.argmin(np.linalg.norm(centres[0] - centre, axis=1))])
-        inside = np.abs(ring_s - s_k) <= 0.5 * image["slice_thickness_mm"]
-        radius = radii[:, inside].mean(axis=1)  # the ring's mean radius over the slice, per frame
+        nearest, _, radius = slice_ring(truth, ring_s, centres, radii, k)  # mean radius per frame
+        s_k = float(ring_s[nearest])
         sums = [(((frames[:, :, k, f + 1] - frames[:, :, k, f]) / (radius[f + 1] - radius[f])) ** 2).sum()
                 for f in range(frames.shape[3] - 1) if abs(radius[f + 1] - radius[f]) >= 0.03]
         if not sums:
