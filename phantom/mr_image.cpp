@@ -136,6 +136,7 @@ std::string validate(const MrImageOptions& o, const TubeModel& m) {
   if (!std::isfinite(o.slice_thickness_mm) || o.slice_thickness_mm < 0)
     return "image.slice_thickness_mm: must be >= 0";
   if (!o.rotation_deg.allFinite()) return "image.rotation_deg: must be finite";
+  if (!o.shift_mm.allFinite()) return "image.shift_mm: must be finite";
   if (o.frames < 1) return "image.frames: must be positive";
   if (!std::isfinite(o.frame_interval_s) || o.frame_interval_s < 0)
     return "image.frame_interval_s: must be >= 0";
@@ -181,7 +182,7 @@ ImageGeometry imageGeometry(const TubeModel& m, const MrImageOptions& o) {
   const Vec3 centre = 0.25 * (m.centreline(0) + m.centreline(m.length_mm())) +
                       0.5 * m.centreline(m.length_mm() / 2);
   const Vec3 half_extent(0.5 * (o.size[0] - 1), 0.5 * (o.size[1] - 1), 0.5 * (o.size[2] - 1));
-  g.origin = centre - g.indexToPhysicalMatrix() * half_extent;
+  g.origin = centre + o.shift_mm - g.indexToPhysicalMatrix() * half_extent;
   return g;
 }
 

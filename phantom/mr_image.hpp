@@ -24,6 +24,9 @@ struct MrImageOptions {
   Vec3 spacing_mm{1.5, 1.5, 3.0};   // voxel centre spacing (k: slice spacing)
   double slice_thickness_mm = 0.0;  // excitation thickness; 0 = spacing along k
   Vec3 rotation_deg = Vec3::Zero();
+  // Shift of the grid from that centred placement (LPS mm): where the vessel falls within its
+  // voxels. Centred, the two sides of a straight tube see the same sub-voxel phase.
+  Vec3 shift_mm = Vec3::Zero();
   int frames = 16;
   double frame_interval_s = 0.0;    // 0 = period / frames (one cycle); frame f at f * dt
   int in_plane_supersampling = 4;   // n x n samples per pixel

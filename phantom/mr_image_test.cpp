@@ -72,6 +72,36 @@ TEST(MrImage, GridIsCentredOnTheTube) {
   EXPECT_NEAR(g.direction.determinant(), 1.0, 1e-12);
 }
 
+TEST(MrImage, ShiftMovesTheGridNotTheTube) {
+  // A sub-voxel shift places the tube elsewhere in its voxels: the grid moves by shift_mm,
+  // and a slice's lumen area (partial volume) stays the tube's.
+  const TubeModel m{TubeModelOptions{}};
+  MrImageOptions o;
+  o.rotation_deg = Vec3(10, 0, 20);
+  o.shift_mm = Vec3(0.4, -0.7, 0.3);
+  const ImageGeometry g = imageGeometry(m, o);
+  EXPECT_LT((g.indexToPhysical(Vec3(23.5, 23.5, 15.5)) - o.shift_mm).norm(), 1e-9);
+  o.rotation_deg = Vec3::Zero();
+  o.frames = 1;
+  o.snr = 0;
+  o.flow_contrast = 0;
+  o.bias_amplitude = 0;
+  o.wall = o.bath = o.layer = 0;
+  o.lumen = 1;
+  double area[2];
+  for (int shifted = 0; shifted < 2; ++shifted) {
+    o.shift_mm = shifted ? Vec3(0.4, -0.7, 0) : Vec3::Zero();
+    const ImageSeries s = renderCine(m, o, 1);
+    double sum = 0;
+    for (int j = 0; j < o.size[1]; ++j)
+      for (int i = 0; i < o.size[0]; ++i) sum += s.frames[0].at(i, j, 16);
+    area[shifted] = sum * o.spacing_mm.x() * o.spacing_mm.y();
+  }
+  EXPECT_NEAR(area[1], area[0], 1e-3 * area[0]);
+  o.shift_mm.x() = NAN;
+  EXPECT_NE(validate(o, m).find("image.shift_mm"), std::string::npos);
+}
+
 TEST(MrImage, PartialVolumeGivesTheLumenArea) {
   // Lumen 1, everything else 0: the sum of a slice times the pixel area is the lumen
   // cross-section averaged over the slice thickness.

@@ -54,6 +54,7 @@ void visitFields(Options& o, F&& f) {
   f("image", "spacing_mm", i.spacing_mm);
   f("image", "slice_thickness_mm", i.slice_thickness_mm);
   f("image", "rotation_deg", i.rotation_deg);
+  f("image", "shift_mm", i.shift_mm);
   f("image", "frames", i.frames);
   f("image", "frame_interval_s", i.frame_interval_s);
   f("image", "in_plane_supersampling", i.in_plane_supersampling);
