@@ -47,7 +47,7 @@ add_test(NAME segment_volume_no_temporal_rank
 # between slices, which no slice sees), amplitudes +3.1, -2.1, +2.7, +4.0, -4.0, -3.1, +2.9,
 # +1.4, +6.2, +2.4%, worst frame 1.23x the mean (without the temporal rank step: 0.231 mm,
 # 3-30%). The bounds guard that. Over draws 1-6 the strapped regions' in-slice amplitudes are
-# +3.4% +- 6.5%; one slice's Cramer-Rao bound alone allows ~4.5% at 20 frames, and the rings'
+# +3.4% +- 6.4% (sd); one slice's Cramer-Rao bound alone allows ~4.5% at 20 frames, and the rings'
 # per-frame scatter is within 2-22% of an exact joint ring fit (segment_slice_information,
 # docs/segmentation.md "13 slices: what limits the amplitudes").
 add_test(NAME segment_slices_accuracy
