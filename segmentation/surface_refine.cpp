@@ -108,10 +108,27 @@ Profile makeProfile(const std::vector<Sample>& s, const BoxEdge& response, const
   return p;
 }
 
+// Sub-step shift of a minimum at the middle of three samples `step` apart (l, c, r) to the
+// vertex of the parabola through them; 0 where they do not curve upwards or one is not finite.
+double parabolaShift(double l, double c, double r, double step) {
+  if (!std::isfinite(l) || !std::isfinite(r) || !(l - 2 * c + r > 0)) return 0.0;
+  return 0.5 * step * (l - r) / (l - 2 * c + r);
+}
+
 // The normal equations of one trial (lumen edge at offset index k, band width w) for the
 // levels (L, W, B): rows (1 − a, a − c, c) for lumen, dark band, outer tissue, with a the
 // lumen edge's response and c the band's far edge's. Called for every pair (k, w) of
 // `p`, in the profile's order: f(k, w, A, b).
+// A trial's normal equations split into the unknowns (L, B), fitted, and W, given: M (L, B)
+// = rhs − W·a.
+struct WallSplit {
+  Eigen::Matrix2d M;
+  Eigen::Vector2d a, rhs;
+  WallSplit(const Eigen::Matrix3d& A, const Eigen::Vector3d& b) : a(A(0, 1), A(2, 1)), rhs(b[0], b[2]) {
+    M << A(0, 0), A(0, 2), A(2, 0), A(2, 2);
+  }
+};
+
 template <class F>
 void forEachTrial(const Profile& p, F&& f) {
   std::size_t pair = 0;
@@ -162,10 +179,9 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN, double band_mm = 
     double r, lumen, wall;
     if (fixed_w) {
       // Unknowns L, B against y − W·(a − c).
-      Eigen::Matrix2d M;
-      M << A(0, 0), A(0, 2), A(2, 0), A(2, 2);
-      const Eigen::Vector2d rhs(b[0] - wall_level * A(0, 1), b[2] - wall_level * A(2, 1));
-      const Eigen::Vector2d lev = M.ldlt().solve(rhs);
+      const WallSplit s(A, b);
+      const Eigen::Vector2d rhs = s.rhs - wall_level * s.a;
+      const Eigen::Vector2d lev = s.M.ldlt().solve(rhs);
       lumen = lev[0], wall = wall_level;
       r = p.yy - 2 * wall_level * b[1] + wall_level * wall_level * A(1, 1) - lev.dot(rhs);
     } else {
@@ -184,10 +200,7 @@ VertexFit fitVertex(const Profile& p, double wall_level = NAN, double band_mm = 
   // No bright-lumen fit, or a minimum at the edge of the search range: no edge located.
   if (!std::isfinite(best) || best_k == -n || best_k == n) return out;
   double offset = best_k * kStep;
-  // Parabola through the best grid point and its neighbours: sub-step offset.
-  const double l = rss[best_k + n - 1], c = rss[best_k + n], r = rss[best_k + n + 1];
-  if (std::isfinite(l) && std::isfinite(r) && l - 2 * c + r > 0)
-    offset += 0.5 * kStep * (l - r) / (l - 2 * c + r);
+  offset += parabolaShift(rss[best_k + n - 1], rss[best_k + n], rss[best_k + n + 1], kStep);
   out.ok = true;
   out.offset = offset;
   out.wall_level = level[best_k + n];
@@ -205,11 +218,9 @@ std::vector<double> wallCurve(const Profile& p, const std::vector<double>& grid)
   std::vector<double> curve(grid.size(), INFINITY);
   if (p.n == 0) return curve;
   forEachTrial(p, [&](int, int, const Eigen::Matrix3d& A, const Eigen::Vector3d& b3) {
-    // fitVertex's normal equations split into (L, B) and W.
-    Eigen::Matrix2d M;
-    M << A(0, 0), A(0, 2), A(2, 0), A(2, 2);
-    const Eigen::Vector2d a(A(0, 1), A(2, 1)), b(b3[0], b3[2]);
-    const auto ldlt = M.ldlt();
+    const WallSplit s(A, b3);
+    const Eigen::Vector2d &a = s.a, &b = s.rhs;
+    const auto ldlt = s.M.ldlt();
     const Eigen::Vector2d mb = ldlt.solve(b), ma = ldlt.solve(a);
     // r(W) = c0 + c1·W + c2·W², and the lumen level L(W) = mb[0] − W·ma[0].
     const double c0 = p.yy - b.dot(mb), c1 = -2 * b3[1] + 2 * a.dot(mb), c2 = A(1, 1) - a.dot(ma);
@@ -263,8 +274,16 @@ std::vector<double> pooledWallLevel(const std::vector<Vec3>& points, const std::
         if (ok[u] > 0 && (points[u] - points[v]).norm() <= radius_mm) needed[u] = 1;
       });
   std::vector<std::vector<double>> curves(points.size());
+  // Outside a vertex's bright-lumen range its curve is unbounded: take its worst finite
+  // value there, so that it neither vetoes nor favours those levels.
   tbb::parallel_for(std::size_t{0}, points.size(), [&](std::size_t u) {
-    if (needed[u]) curves[u] = wallCurve(profiles[u], grid);
+    if (!needed[u]) return;
+    curves[u] = wallCurve(profiles[u], grid);
+    double worst = 0;
+    for (double c : curves[u])
+      if (std::isfinite(c)) worst = std::max(worst, c);
+    for (double& c : curves[u])
+      if (!std::isfinite(c)) c = worst;
   });
   std::vector<double> out(points.size(), NAN);
   tbb::parallel_for(std::size_t{0}, points.size(), [&](std::size_t v) {
@@ -273,21 +292,13 @@ std::vector<double> pooledWallLevel(const std::vector<Vec3>& points, const std::
     int near = 0;
     hash.forNear(points[v], [&](int u) {
       if (!(ok[u] > 0) || (points[u] - points[v]).norm() > radius_mm) return;
-      // Outside a vertex's bright-lumen range its curve is unbounded: take its worst finite
-      // value there, so that it neither vetoes nor favours those levels.
-      double worst = 0;
-      for (double c : curves[u])
-        if (std::isfinite(c)) worst = std::max(worst, c);
-      for (std::size_t j = 0; j < grid.size(); ++j) sum[j] += std::isfinite(curves[u][j]) ? curves[u][j] : worst;
+      for (std::size_t j = 0; j < grid.size(); ++j) sum[j] += curves[u][j];
       ++near;
     });
     if (near == 0) return;
     const std::size_t j = static_cast<std::size_t>(std::min_element(sum.begin(), sum.end()) - sum.begin());
     double level = grid[j];
-    if (j > 0 && j + 1 < grid.size()) {
-      const double l = sum[j - 1], c = sum[j], r = sum[j + 1];
-      if (l - 2 * c + r > 0) level += 0.5 * (grid[1] - grid[0]) * (l - r) / (l - 2 * c + r);
-    }
+    if (j > 0 && j + 1 < grid.size()) level += parabolaShift(sum[j - 1], sum[j], sum[j + 1], grid[1] - grid[0]);
     out[v] = level;
   });
   return out;
