@@ -15,6 +15,8 @@
 #include <filesystem>
 #include <numeric>
 
+#include <fmt/ranges.h>
+
 #include "cli/app.hpp"
 #include "core/error.hpp"
 #include "core/image_io.hpp"
@@ -157,6 +159,10 @@ int main(int argc, char** argv) {
                  "Temporal modes of the node trajectories kept: auto (those above 2x the median "
                  "singular value), 0 (off) or a count")
       ->capture_default_str();
+  bool no_temporal_smoothing = false;
+  app.add_flag("--no-temporal-smoothing", no_temporal_smoothing,
+               "Keep the temporal modes' time courses as they are (default: Whittaker smoothing, "
+               "weight by generalised cross-validation)");
   app.add_option("--edge-mm", options.template_mesh.edge_mm, "Template mesh edge length (mm)");
   app.add_flag("--capped", options.template_mesh.capped, "Close the cylinder mesh at its ends");
   app.add_option("--overlay-slices", overlay_slices, "Cross-sections drawn per frame (plus one along the axis)")
@@ -175,6 +181,7 @@ int main(int argc, char** argv) {
     options.frames_radial_only = !frames_full;
     refine.enabled = !no_refine;
     refine.wall_mm = options.template_image.wall_mm;
+    options.temporal_rank.smooth_modes = !no_temporal_smoothing;
     if (temporal_rank != "auto") {
       std::size_t used = 0;
       int k = -1;
@@ -256,6 +263,7 @@ int main(int argc, char** argv) {
     run.config["capped"] = options.template_mesh.capped;
     run.config["chain_frames"] = options.chain_frames;
     run.config["temporal_rank"] = temporal_rank;
+    run.config["temporal_smoothing"] = !no_temporal_smoothing;
     run.config["template_radial_only"] = options.template_radial_only;
     run.config["mask_margin_mm"] = options.mask_margin_mm;
     run.config["overlay_slices"] = overlay_slices;
@@ -302,6 +310,9 @@ int main(int argc, char** argv) {
                 s.temporal_rank.rank, s.temporal_rank.singular_values_mm.size(),
                 s.temporal_rank.singular_values_mm.front(), s.temporal_rank.singular_values_mm.back(),
                 s.temporal_rank.mean_change_mm, s.temporal_rank.max_change_mm);
+    if (!s.temporal_rank.mode_dof.empty())
+      log->info("temporal smoothing: degrees of freedom per mode {} (of {} frames)",
+                fmt::format("{:.1f}", fmt::join(s.temporal_rank.mode_dof, ", ")), series.frameCount());
     if (options.refine.enabled)
       log->info("refinement on the reference: {} of {} vertices fitted, mean offset {:+.3f} mm (|.| {:.3f})",
                 s.reference_refinement.vertices_fitted, s.reference_refinement.vertices,
@@ -373,7 +384,8 @@ int main(int argc, char** argv) {
                                     {"rank", s.temporal_rank.rank},
                                     {"singular_values_mm", numbers(s.temporal_rank.singular_values_mm)},
                                     {"mean_change_mm", s.temporal_rank.mean_change_mm},
-                                    {"max_change_mm", s.temporal_rank.max_change_mm}};
+                                    {"max_change_mm", s.temporal_rank.max_change_mm},
+                                    {"mode_dof", numbers(s.temporal_rank.mode_dof)}};
     const double total = s.reference_time_s + s.template_time_s + s.frames_time_s + s.refine_time_s;
     run.summary["timings_s"] = {
         {"reference", s.reference_time_s},

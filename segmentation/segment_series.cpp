@@ -187,7 +187,7 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
   }
   result.summary.frames_time_s = secondsSince(start) - frames_refine_s;  // registrations only
   result.summary.refine_time_s = refine_s + frames_refine_s;
-  result.summary.temporal_rank = truncateTemporalRank(result.surfaces.points, options.temporal_rank);
+  result.summary.temporal_rank = truncateTemporalRank(result.surfaces.points, options.temporal_rank, series.time_s);
 }
 
 }  // namespace

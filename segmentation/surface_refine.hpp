@@ -34,7 +34,7 @@ struct SurfaceRefineOptions {
   bool enabled = true;
   // Wall thickness h of the model (mm): the template's wall.
   double wall_mm = 1.0;
-  // Dark tissue that may lie on the wall (mm): the fitted dark band is 0.5·wall_mm to
+  // Dark tissue that may lie on the wall (mm): the fitted dark band is wall_mm to
   // wall_mm + extra_dark_mm wide.
   double extra_dark_mm = 2.0;
   // Profile window: voxels from `inner_mm` inside the surface to `outer_mm` beyond the

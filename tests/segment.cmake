@@ -43,9 +43,10 @@ add_test(NAME segment_volume_no_temporal_rank
 # apart to keep the test short (the bench runs 60 frames at 10 ms). Control grids in mm
 # (20 -> 10): grids in voxels span 80-320 mm along the 20 mm slices and the registration
 # diverges (the template leaves the image). Same targets as above, NOT REACHED: measured
-# 0.154 mm mean (0.093 mm at the vertices within the slices; most of the rest is the collar
-# between slices, which no slice sees), amplitudes +3.1, -2.1, +2.7, +4.0, -4.0, -3.1, +2.9,
-# +1.4, +6.2, +2.4%, worst frame 1.23x the mean (without the temporal rank step: 0.231 mm,
+# 0.153 mm mean (0.093 mm at the vertices within the slices; most of the rest is the collar
+# between slices, which no slice sees), amplitudes +1.9, -3.2, +1.5, +2.8, -5.0, -4.2, +1.8,
+# +0.2, +4.9, +1.2% (in the slices +4.6 ... +5.8%), worst frame 1.15x the mean (session 10,
+# with the temporal smoothing; before: +3.1 ... +6.2%, 1.23x; without the temporal rank step: 0.231 mm,
 # 3-30%). The bounds guard that. Over draws 1-6 the strapped regions' in-slice amplitudes are
 # +3.4% +- 6.4% (sd); one slice's Cramer-Rao bound alone allows ~4.5% at 20 frames, and the rings'
 # per-frame scatter is within 2-22% of an exact joint ring fit (segment_slice_information,
