@@ -14,7 +14,8 @@ For each frame and each trial R (0.005 mm steps within ±0.6 mm of the truth) th
 a linear least-squares fit; the R of least residual, refined by a parabola, is the estimate.
 The pixel model is a 16 × 16 sub-sample average of the piecewise-constant cross-section
 (lumen r < R, wall R ≤ r < R + h, outer beyond), in-plane only (the tube runs along the slice
-normal). Prints one JSON object: mean and sd over the frames of R − R_true (mm).
+normal). Prints one JSON object: mean and sd over the frames of R − R_true (mm), and its gain (slope
+on R_true).
 Needs nibabel, h5py, numpy (Debian's /usr/bin/python3).
 """
 import argparse
@@ -80,7 +81,10 @@ def main():
     errors = np.asarray(errors)
     print(json.dumps({"slice": k, "s_mm": round(float(ring_s[nearest]), 2), "wall_mm": h,
                       "frames": int(frames.shape[3]), "pixels": int(near.sum()),
-                      "error_mean_mm": float(errors.mean()), "error_sd_mm": float(errors.std())}))
+                      "error_mean_mm": float(errors.mean()), "error_sd_mm": float(errors.std()),
+                      # the slope of the error on the true radius over the frames: a pulsation
+                      # amplitude read from these radii is (1 + gain) times the truth's
+                      "gain": float(np.polyfit(r_true, errors, 1)[0]) if np.ptp(r_true) > 0 else 0.0}))
     return 0
 
 
