@@ -83,6 +83,9 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   app.add_option("--lambda", options.lambda, "Laplacian regularisation weight (dimensionless)")
       ->capture_default_str();
+  app.add_option("--field-penalty", options.field_penalty,
+                 "Zeroth-order penalty on the field, against slides the images do not pin (dimensionless; 0 = off)")
+      ->capture_default_str();
   app.add_option("--grid-start", options.grid_start,
                  "First control grid spacing: mm, or negative = voxels")
       ->capture_default_str();

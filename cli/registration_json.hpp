@@ -22,6 +22,7 @@ inline IntensityModel intensityModelFromName(const std::string& name) {
 
 inline nlohmann::json registrationOptionsJson(const RegistrationOptions& o) {
   return {{"lambda", o.lambda},
+          {"field_penalty", o.field_penalty},
           {"grid_start", o.grid_start},
           {"grid_final", o.grid_final},
           {"intensity", o.intensity},

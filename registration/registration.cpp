@@ -751,6 +751,7 @@ void validateRegistrationInputs(const ImageF& reference, const ImageF& floating,
 
 std::string RegistrationOptions::validate() const {
   if (!(lambda > 0) || !std::isfinite(lambda)) return "lambda must be a positive number";
+  if (!(field_penalty >= 0) || !std::isfinite(field_penalty)) return "field_penalty must be a non-negative number";
   if (!std::isfinite(grid_start) || grid_start == 0) return "grid_start must be non-zero (mm, or negative voxels)";
   if (!std::isfinite(grid_final) || grid_final == 0) return "grid_final must be non-zero (mm, or negative voxels)";
   if (!(intensity_smoothness > 0)) return "intensity_smoothness must be positive";
@@ -874,10 +875,11 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
     double min_voxel_mm = std::numeric_limits<double>::infinity();
     for (int a = 0; a < dims; ++a)
       if (level.working.size[a] > 1) min_voxel_mm = std::min(min_voxel_mm, level.working.spacing[a]);
+    double penalty = 0;  // α·d, the field penalty's weight at this level
     auto objective = [&](double r, const std::vector<double>& v) {
       reg.assign(v.size(), 0.0);
       problem.addRegulariser(lambda, v, reg);
-      return 0.5 * r * r * problem.validCount() + 0.5 * dot(v, reg);
+      return 0.5 * r * r * problem.validCount() + 0.5 * dot(v, reg) + 0.5 * penalty * dot(v, v);
     };
     for (int it = 0; it < options.max_iterations; ++it) {
       reportProgress(progress, (l + double(it) / options.max_iterations) / levels.size(),
@@ -893,13 +895,16 @@ RegistrationResult registerImages(const ImageF& reference, const ImageF& floatin
         const double d = solver.meanDataDiagonal();
         const double dref = d > 0 ? d : 1.0;
         lambda = options.lambda * dref / problem.laplacianDiagonalMean();
-        epsilon = 1e-6 * dref;
+        penalty = options.field_penalty * dref;
+        // The ridge keeps the system definite where neither term reaches; the penalty is
+        // the same diagonal, with its gradient on the right-hand side below.
+        epsilon = 1e-6 * dref + penalty;
         ls.lambda_effective = lambda;
         solver.setRegularisation(lambda, epsilon);
       }
       reg.assign(x.size(), 0.0);
       problem.addRegulariser(lambda, x, reg);
-      for (std::size_t i = 0; i < rhs.size(); ++i) rhs[i] -= reg[i];
+      for (std::size_t i = 0; i < rhs.size(); ++i) rhs[i] -= reg[i] + penalty * x[i];
       ls.solver_iterations += solver.solve(rhs, delta);
       double max_update = 0;
       for (std::size_t n = 0; n < problem.nodeCount(); ++n) {

@@ -41,6 +41,14 @@ struct RegistrationOptions {
   // system solved is (TᵀT + λ·d·ΔᵀΔ) with d the mean diagonal of TᵀT at the level and Δ
   // the Laplacian in control-grid units, so one value serves any intensity range.
   double lambda = 200.0;
+  // Zeroth-order (Tikhonov) penalty α·d·|x|² on the accumulated field's unknowns (the
+  // displacement and the intensity unknown), dimensionless like λ. Why: a rigid slide
+  // along a structure that does not change along itself (a straight tube running through
+  // the image) is in the null space of both the data term and the Laplacian, and without a
+  // restoring term Gauss-Newton answers the tiny right-hand side there with steps of tens of
+  // millimetres (docs/registration.md, "A motion the images do not pin"). α ≪ 1 leaves
+  // every mode the images or the Laplacian determine as it was.
+  double field_penalty = 1e-3;
   // Control grid spacing of the first and last level. Positive: mm; negative: voxels of
   // the reference (as in NiftyReg). Each level halves the spacing along every axis still
   // coarser than the final spacing; per axis the spacing is a whole number of voxels.

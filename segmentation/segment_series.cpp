@@ -209,6 +209,11 @@ RegistrationOptions SegmentationOptions::segmentationRegistration() {
   RegistrationOptions o;
   o.pcg_relative_tolerance = 1e-2;
   o.pyramid_min_step = 1;
+  // No field penalty: the cylinder mask and the radial-only motion keep the slide it holds
+  // (a straight tube's axis) out of these registrations, and with the default 10⁻³ the
+  // seed preset's strapped in-slice amplitudes came out 1–4% higher (draws 1–4; 3D mode
+  // within 0.001 mm; docs/segmentation.md, "Temporal smoothing").
+  o.field_penalty = 0.0;
   return o;
 }
 

@@ -102,7 +102,8 @@ struct SegmentationOptions {
   // segmented pulsation amplitudes are measured to 1 %, and with the looser solves they
   // moved by up to ±1.5 % (strapped region 4.4 → 5.6 %, a sparse slice's −10.5 → −16 %;
   // with both changes one frame of a series went wrong, strapped amplitude 2.5× the
-  // truth), which these small registrations (56×56×32) can afford to avoid.
+  // truth), which these small registrations (56×56×32) can afford to avoid. No field
+  // penalty (segment_series.cpp says why).
   static RegistrationOptions segmentationRegistration();
 
   // Empty if usable, else what is wrong (one line).

@@ -221,21 +221,36 @@ def badinput(exe, work):
 
 
 def failure(exe, work):
-    """A pair whose registration loses the overlap: a straight tube through the whole image
-    (nothing pins the motion along its axis) that dilates and changes contrast. The field
-    slides ~46 mm along the axis at the second level (docs/registration.md): exit 1, one
-    line, nothing but the log in DIR."""
+    """A straight tube through the whole image (nothing in the images pins the motion along
+    its axis) that dilates and changes contrast. Without the field penalty (--field-penalty
+    0) the field slides ~46 mm along the axis at the second level and loses the overlap
+    (docs/registration.md): exit 1, one line, nothing but the log in DIR. With the default
+    penalty it registers: the axis barely moves and the wall moves outwards."""
     aff = lps_affine(np.eye(3), [1.5, 1.5, 1.5], [0, 0, 0])
     x, y, _ = np.mgrid[0:32, 0:32, 0:32]
     r = np.hypot(x - 16, y - 16)
     nib.save(nib.Nifti1Image(((r < 6) * 1.0 + 0.2).astype(np.float32), aff), f"{work}/ref.nii.gz")
     nib.save(nib.Nifti1Image(((r < 7) * 0.5 + 0.1).astype(np.float32), aff), f"{work}/flo.nii.gz")
     out = f"{work}/out"
-    r = run([exe, "--ref", f"{work}/ref.nii.gz", "--flo", f"{work}/flo.nii.gz", "--out", out, "--quiet"],
-            expect=1)
+    r = run([exe, "--ref", f"{work}/ref.nii.gz", "--flo", f"{work}/flo.nii.gz", "--out", out, "--quiet",
+             "--field-penalty", "0"], expect=1)
     lines = [l for l in r.stderr.splitlines() if l.strip()]
     check(len(lines) == 1 and "failed: registration: lost the overlap" in lines[0], f"one failure line: {lines}")
     check(sorted(os.listdir(out)) == ["log.txt"], f"nothing but the log in DIR ({os.listdir(out)})")
+
+    held = f"{work}/held"
+    run([exe, "--ref", f"{work}/ref.nii.gz", "--flo", f"{work}/flo.nii.gz", "--out", held, "--quiet"])
+    u, _ = read_field(f"{held}/displacement.nii.gz")  # LPS mm; LPS x, y run along i, j here
+    axial = np.abs(u[..., 2]).max()
+    check(axial < 0.5, f"the field slides {axial:.2f} mm along the axis (penalty held it to < 0.5 mm)")
+    # The wall dilates from 6 to 7 voxels (9 to 10.5 mm): at the reference's wall the field
+    # (reference point -> floating point) points outwards by about 1.5 mm.
+    i, j = np.mgrid[0:32, 0:32]
+    rr = np.hypot(i - 16, j - 16)
+    ring = np.abs(rr - 6) < 0.75
+    radial = ((u[..., 0] * ((i - 16) / np.maximum(rr, 1))[..., None]
+               + u[..., 1] * ((j - 16) / np.maximum(rr, 1))[..., None])[ring][:, 8:24])
+    check(0.75 < np.median(radial) < 2.25, f"the wall moves outwards by {np.median(radial):.2f} mm (median; 1.5 expected)")
 
 
 def main():
