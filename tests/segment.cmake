@@ -25,9 +25,12 @@ add_test(NAME segment_volume_accuracy
 
 # The same with the phantom's default 4x4 partial volume (its cells take their box's exact
 # share of each interface, so 4x4 and 12x12 agree). Measured: 0.036 mm, amplitudes +3.8,
-# +3.9, +0.3, +3.6, +3.9%, worst frame 1.07x the mean.
+# +3.9, +0.3, +3.6, +3.9%, worst frame 1.07x the mean. Run with the temporal smoothing off
+# (at 16 frames cross-validation leaves the mode as it is anyway), so that the flag and its
+# report are exercised.
 add_test(NAME segment_volume_default_phantom
   COMMAND ${seg_e2e} ${CMAKE_CURRENT_BINARY_DIR}/segment_volume4 small "{}" 0,0,-42,0,0,42,9.25
+          --no-temporal-smoothing
           -- --max-mean-error 0.1 --max-amplitude-error 0.05 --max-frame-ratio 2)
 
 # The volume phantom without the temporal rank step (the ablation): the per-frame surfaces

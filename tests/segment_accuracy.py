@@ -109,6 +109,14 @@ def main():
     overlays = os.listdir(os.path.join(args.seg, "overlay"))
     if len([o for o in overlays if o.endswith(".png")]) < frames:
         problems.append(f"only {len(overlays)} overlay PNGs for {frames} frames")
+    # The temporal rank step's report: each kept mode's smoothed degrees of freedom lie
+    # between a line's 2 and the frame count (or none, with the smoothing off).
+    rank = json.load(open(os.path.join(args.seg, "summary.json"))).get("temporal_rank", {})
+    dof = rank.get("mode_dof", [])
+    if rank.get("applied") and dof and (len(dof) != rank["rank"] or not all(2 - 1e-6 <= d <= frames + 1e-6 for d in dof)):
+        problems.append(f"temporal_rank.mode_dof {dof} does not fit rank {rank['rank']} of {frames} frames")
+    if json.load(open(os.path.join(args.seg, "config.json"))).get("temporal_smoothing") is False and dof:
+        problems.append("temporal smoothing is off in config.json but summary.json reports smoothed modes")
 
     errors = np.zeros((frames, nodes))
     s_all = np.zeros((frames, nodes))
