@@ -115,10 +115,6 @@ double parabolaShift(double l, double c, double r, double step) {
   return 0.5 * step * (l - r) / (l - 2 * c + r);
 }
 
-// The normal equations of one trial (lumen edge at offset index k, band width w) for the
-// levels (L, W, B): rows (1 − a, a − c, c) for lumen, dark band, outer tissue, with a the
-// lumen edge's response and c the band's far edge's. Called for every pair (k, w) of
-// `p`, in the profile's order: f(k, w, A, b).
 // A trial's normal equations split into the unknowns (L, B), fitted, and W, given: M (L, B)
 // = rhs − W·a.
 struct WallSplit {
@@ -129,6 +125,10 @@ struct WallSplit {
   }
 };
 
+// The normal equations of one trial (lumen edge at offset index k, band width w) for the
+// levels (L, W, B): rows (1 − a, a − c, c) for lumen, dark band, outer tissue, with a the
+// lumen edge's response and c the band's far edge's. Called for every pair (k, w) of
+// `p`, in the profile's order: f(k, w, A, b).
 template <class F>
 void forEachTrial(const Profile& p, F&& f) {
   std::size_t pair = 0;
