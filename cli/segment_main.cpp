@@ -152,6 +152,9 @@ int main(int argc, char** argv) {
                  "Refinement passes per frame with each vertex's band width and wall level fixed to their medians over the frames (0 = none)");
   app.add_option("--motion-smoothing-mm", options.motion_smoothing_mm,
                  "Before each refinement, smooth the motion that carried the mesh there (Gaussian sigma, mm; 0 = off)");
+  app.add_option("--reference-smoothing-mm", options.reference_smoothing_mm,
+                 "Smooth the reference surface's refinement displacement over the surface: its shape shorter than the refinement's patch (Gaussian sigma, mm; 0 = off)")
+      ->capture_default_str();
   app.add_option("--refine-dark-mm", refine.extra_dark_mm,
                  "Refinement: dark tissue that may lie on the wall, beyond its thickness (mm)");
   std::string temporal_rank = "auto";
@@ -258,6 +261,9 @@ int main(int argc, char** argv) {
                             {"max_offset_mm", refine.max_offset_mm},
                             {"inner_mm", refine.inner_mm},
                             {"outer_mm", refine.outer_mm}};
+    run.config["motion_smoothing_mm"] = options.motion_smoothing_mm;
+    run.config["reference_smoothing_mm"] = options.reference_smoothing_mm;
+    run.config["constant_tissue_passes"] = options.constant_tissue_passes;
     run.config["frames_radial_only"] = options.frames_radial_only;
     run.config["edge_mm"] = options.template_mesh.edge_mm;
     run.config["capped"] = options.template_mesh.capped;

@@ -90,16 +90,18 @@ void keepRadialMotion(const Cylinder& c, const std::vector<Vec3>& from, std::vec
 }
 
 // The refined positions of `points` (on `mesh`'s triangles, carried there from `from`)
-// against `image`, the carrying motion smoothed first; the points as they are when
+// against `image`, the carrying motion smoothed first and the refinement's displacement
+// after (sigma `displacement_smoothing_mm`, 0 = as refined); the points as they are when
 // refinement is off.
 std::vector<Vec3> refined(const ImageF& image, const TriangleMesh& mesh, const std::vector<Vec3>& from,
                           const std::vector<Vec3>& points, const SegmentationOptions& options,
-                          SurfaceRefineSummary& summary) {
+                          SurfaceRefineSummary& summary, double displacement_smoothing_mm = 0) {
   if (!options.refine.enabled || options.refine.iterations == 0) return points;
   TriangleMesh m;
   m.points = smoothMotionOverSurface(from, points, options.motion_smoothing_mm);
   m.cells = mesh.cells;
-  return refineSurface(image, m, options.refine, &summary);
+  return smoothMotionOverSurface(m.points, refineSurface(image, m, options.refine, &summary),
+                                 displacement_smoothing_mm);
 }
 
 // Per vertex, the median over the frames' refinements of a tissue property (NaN where
@@ -146,7 +148,8 @@ void propagate(const ImageSeries& series, const SegmentationOptions& options,
   start = Clock::now();
   result.reference_mesh.points = refined(result.reference, result.reference_mesh,
                                          result.template_mesh.points, result.reference_mesh.points,
-                                         options, result.summary.reference_refinement);
+                                         options, result.summary.reference_refinement,
+                                         options.reference_smoothing_mm);
   const double refine_s = secondsSince(start);
   double frames_refine_s = 0;
 
@@ -199,6 +202,7 @@ std::string SegmentationOptions::validate() const {
   if (auto p = template_mesh.validate(); !p.empty()) return "template mesh: " + p;
   if (!(mask_margin_mm > 0)) return "mask_margin_mm must be positive";
   if (!(motion_smoothing_mm >= 0)) return "motion smoothing must be non-negative";
+  if (!(reference_smoothing_mm >= 0)) return "reference smoothing must be non-negative";
   if (constant_tissue_passes < 0) return "constant tissue passes must be non-negative";
   if (auto p = refine.validate(); !p.empty()) return p;
   if (auto p = temporal_rank.validate(); !p.empty()) return p;

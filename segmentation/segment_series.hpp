@@ -80,6 +80,17 @@ struct SegmentationOptions {
   // (docs/segmentation.md). Only with the refinement on: the refinement restores the detail
   // the smoothing takes.
   double motion_smoothing_mm = 2.0;
+  // The reference surface's refinement displacement (from where the template registration
+  // carried it to where the refinement put it) smoothed over the surface (Gaussian sigma,
+  // mm; 0 = as refined). Why: the refinement fits each edge relative to the surface around
+  // its vertex over a 3 mm patch, so shape shorter than the patch is outside what it
+  // measures; what its per-vertex fits leave there (errors that depend on where each edge
+  // falls in its voxels) is carried into every frame, whose refinements keep it and react to
+  // it differently at each radius — a false pulsation gain. With 2 mm: the seed preset's
+  // strapped in-slice amplitudes (draws 1-4) +6.5/+4.8, +5.6/+7.8, +4.7/+3.8, +4.3/-1.3% ->
+  // +4.2/+4.2, +4.9/+7.4, +4.1/+2.9, +4.2/-1.1%, 3D seeds 1-6 0.034-0.036 -> 0.034 mm
+  // (docs/segmentation.md, "Reference smoothing").
+  double reference_smoothing_mm = 2.0;
   // After every frame is refined, each vertex's dark band width and wall level are fixed to
   // their medians over the frames, and every frame gets this many more refinement passes
   // (0 = none). The wall and what lies on it do not change over the cycle; refitted on each

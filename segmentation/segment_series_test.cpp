@@ -113,6 +113,51 @@ TEST(SegmentSeries, RefusesUnusableInputs) {
   SegmentationOptions options;
   options.reference_frame = 5;
   EXPECT_THROW(segmentSeries(p.cine, inside, options), InvalidOption);
+  options = {};
+  options.reference_smoothing_mm = -1;
+  EXPECT_THROW(segmentSeries(p.cine, inside, options), InvalidOption);
+}
+
+// The reference surface's refinement displacement is smoothed (the default): the radius of
+// the reference mesh varies less from a vertex to its neighbours within 2 mm than as refined
+// (measured 0.0084 against 0.0102 mm on two frames), and its mean distance to the truth
+// grows by less than 0.015 mm (0.136 against 0.131 mm from a two-frame reference; what the
+// smoothing does to the frames' surfaces is measured end to end, tests/segment.cmake and
+// docs/segmentation.md: better there).
+TEST(SegmentSeries, ReferenceSmoothingTakesTheShortWaveShapeOutOfTheReferenceSurface) {
+  Phantom p = smallPhantom(2);
+  const Cylinder cylinder = phantomCylinder(*p.model, 6.0);
+  SegmentationOptions as_refined;
+  as_refined.reference_smoothing_mm = 0;
+  const TriangleMesh smoothed = segmentSeries(p.cine, cylinder).reference_mesh;
+  const TriangleMesh rough = segmentSeries(p.cine, cylinder, as_refined).reference_mesh;
+  auto measure = [&](const TriangleMesh& m, double& roughness, double& error) {
+    std::vector<double> r(m.points.size());
+    error = 0;
+    for (std::size_t v = 0; v < m.points.size(); ++v) {
+      const auto tc = p.model->tubeCoordinates(m.points[v]);
+      r[v] = tc.r_mm;
+      error += std::abs(tc.r_mm - p.model->innerRadius_mm(tc.s_mm, p.cine.time_s[0]));
+    }
+    error /= static_cast<double>(r.size());
+    roughness = 0;
+    for (std::size_t v = 0; v < r.size(); ++v) {
+      double sum = 0;
+      int n = 0;
+      for (std::size_t u = 0; u < r.size(); ++u)
+        if ((m.points[u] - m.points[v]).norm() < 2.0) sum += r[u], ++n;
+      roughness += std::abs(r[v] - sum / n);
+    }
+    roughness /= static_cast<double>(r.size());
+  };
+  double rough_smoothed, error_smoothed, rough_refined, error_refined;
+  measure(smoothed, rough_smoothed, error_smoothed);
+  measure(rough, rough_refined, error_refined);
+  std::printf("reference mesh: short-wave roughness %.4f mm smoothed, %.4f as refined; mean "
+              "|r - r_true| %.4f / %.4f mm\n",
+              rough_smoothed, rough_refined, error_smoothed, error_refined);
+  EXPECT_LT(rough_smoothed, 0.9 * rough_refined);
+  EXPECT_LT(error_smoothed, error_refined + 0.015);
 }
 
 TEST(FitAxis, RecoversACylindersAxisAndRadius) {

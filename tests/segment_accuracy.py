@@ -77,6 +77,8 @@ def main():
     ap.add_argument("--max-amplitude-error", type=float, help="relative, per region")
     ap.add_argument("--max-strapped-amplitude-error", type=float,
                     help="relative, for the strapped regions instead of --max-amplitude-error")
+    ap.add_argument("--max-in-slice-amplitude-error", type=float,
+                    help="relative, per region, over the vertices within the slices (with --in-slices)")
     ap.add_argument("--max-frame-ratio", type=float, help="worst frame mean / overall mean")
     ap.add_argument("--in-slices", action="store_true",
                     help="also score only vertices within half a slice thickness of a slice centre")
@@ -208,6 +210,12 @@ def main():
             if reg["relative_error"] > bound:
                 problems.append(f"region {reg['index']}: amplitude {reg['amplitude_mm']:.4f} mm vs "
                                 f"truth {reg['truth_amplitude_mm']:.4f} mm")
+    if args.max_in_slice_amplitude_error is not None:
+        if not args.in_slices or not report["in_slice_regions"]:
+            problems.append("--max-in-slice-amplitude-error needs --in-slices and vertices within the slices")
+        for reg in report.get("in_slice_regions", []):
+            if abs(reg["relative_error"]) > args.max_in_slice_amplitude_error:
+                problems.append(f"region {reg['index']}: in-slice amplitude off by {100 * reg['relative_error']:+.1f}%")
     if not regions:
         problems.append("no region has segmented vertices")
     for p in problems:
