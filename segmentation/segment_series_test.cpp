@@ -130,7 +130,7 @@ TEST(SegmentSeries, ReferenceSmoothingTakesTheShortWaveShapeOutOfTheReferenceSur
   SegmentationOptions as_refined;
   as_refined.reference_smoothing_mm = 0;
   const TriangleMesh smoothed = segmentSeries(p.cine, cylinder).reference_mesh;
-  const TriangleMesh rough = segmentSeries(p.cine, cylinder, as_refined).reference_mesh;
+  const TriangleMesh refined = segmentSeries(p.cine, cylinder, as_refined).reference_mesh;
   auto measure = [&](const TriangleMesh& m, double& roughness, double& error) {
     std::vector<double> r(m.points.size());
     error = 0;
@@ -152,7 +152,7 @@ TEST(SegmentSeries, ReferenceSmoothingTakesTheShortWaveShapeOutOfTheReferenceSur
   };
   double rough_smoothed, error_smoothed, rough_refined, error_refined;
   measure(smoothed, rough_smoothed, error_smoothed);
-  measure(rough, rough_refined, error_refined);
+  measure(refined, rough_refined, error_refined);
   std::printf("reference mesh: short-wave roughness %.4f mm smoothed, %.4f as refined; mean "
               "|r - r_true| %.4f / %.4f mm\n",
               rough_smoothed, rough_refined, error_smoothed, error_refined);
